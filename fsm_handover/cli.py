@@ -1,0 +1,97 @@
+"""The ``fsm-handover`` command line.
+
+Exit codes: 0 success, 1 a run that finished without success, 2 bad input (the message,
+naming the file and key, goes to stderr; no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from fsm_handover import __version__
+from fsm_handover.errors import ConfigError
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _add_set(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY.PATH=VALUE",
+        help="override a scenario key (value parsed as YAML); repeatable",
+    )
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from fsm_handover.config import load_scenario
+
+    sc = load_scenario(args.file, args.overrides)
+    g, r = sc.robots.giver.base.xyz_m, sc.robots.receiver.base.xyz_m
+    print(
+        f"{args.file}: valid scenario '{sc.name}' (seed {sc.seed}, backend {sc.backend.name}, "
+        f"shaft {sc.scene.shaft}, detector {sc.perception.detector.name}, giver at {list(g)}, "
+        f"receiver at {list(r)}, {len(args.overrides)} override(s))"
+    )
+    return EXIT_OK
+
+
+def cmd_plugins(args: argparse.Namespace) -> int:
+    from fsm_handover import plugins
+
+    for kind in plugins.KINDS:
+        print(f"{kind:11s} {', '.join(plugins.names(kind)) or '-'}")
+    return EXIT_OK
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    from fsm_handover.config import field_docs
+
+    for key, tp, default in field_docs():
+        print(f"{key:45s} {tp:32s} {default}")
+    return EXIT_OK
+
+
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="fsm-handover",
+        description="Robot object handover without explicit communication: "
+        "hierarchical state machines on a physics backend.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("validate", help="check a scenario file (exit 2 with the reason if invalid)")
+    p.add_argument("file", help="scenario YAML file")
+    _add_set(p)
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("plugins", help="list the registered plugins by kind")
+    p.set_defaults(func=cmd_plugins)
+
+    p = sub.add_parser("schema", help="list every scenario key with its type and default")
+    p.set_defaults(func=cmd_schema)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        return int(args.func(args))
+    except ConfigError as exc:
+        print(f"fsm-handover {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
