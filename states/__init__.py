@@ -1,0 +1,1 @@
+"""fsm_handover.states package."""
