@@ -1,0 +1,121 @@
+"""Plots computed from trace records alone: the exchange forces and the state timeline.
+
+Signal names read here (written by the runner): ``wrench_ee_N`` (6-vector, estimated ee
+wrench in the ee frame), ``release_threshold_N`` (giver) and ``contact_threshold_N``
+(receiver) at ``t_s = 0``. The physical-exchange phase runs from the receiver's
+``contact`` transition to the giver's ``released`` transition.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from fsm_handover.trace import Record, SignalRecord, TransitionRecord  # noqa: E402
+
+
+def signal_series(
+    records: Iterable[Record], agent: str, name: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Times [s] and values (stacked) of one agent's signal."""
+    t, v = [], []
+    for r in records:
+        if isinstance(r, SignalRecord) and r.agent == agent and r.name == name:
+            t.append(r.t_s)
+            v.append(r.value)
+    return np.asarray(t, dtype=float), np.asarray(v, dtype=float)
+
+
+def first_transition(
+    records: Iterable[Record], agent: str, outcome: str
+) -> TransitionRecord | None:
+    """The first transition of ``agent`` with ``outcome``, or ``None``."""
+    for r in records:
+        if isinstance(r, TransitionRecord) and r.agent == agent and r.outcome == outcome:
+            return r
+    return None
+
+
+def state_intervals(
+    records: Sequence[Record], agent: str, t_end_s: float | None = None
+) -> list[tuple[str, float, float]]:
+    """``(state path, t_start_s, t_end_s)`` of one agent, from its transitions."""
+    trans = [r for r in records if isinstance(r, TransitionRecord) and r.agent == agent]
+    if not trans:
+        return []
+    if t_end_s is None:
+        t_end_s = max(r.t_s for r in records)
+    out = []
+    t0 = 0.0
+    for tr in trans:
+        out.append((tr.source, t0, tr.t_s))
+        t0 = tr.t_s
+    out.append((trans[-1].target, t0, max(t_end_s, t0)))
+    return out
+
+
+def plot_forces(records: Sequence[Record], path: str | Path) -> Path:
+    """Fig. 8 of the robot-to-robot paper: giver f_x and receiver f_z with thresholds."""
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    t_contact = first_transition(records, "receiver", "contact")
+    t_release = first_transition(records, "giver", "released")
+    panels = (
+        ("giver", 0, r"$\hat f_{g,x}$ [N]", "release_threshold_N", "(a) giver"),
+        ("receiver", 2, r"$\hat f_{r,z}$ [N]", "contact_threshold_N", "(b) receiver"),
+    )
+    for ax, (agent, axis, ylabel, thr_name, title) in zip(axes, panels, strict=True):
+        t, w = signal_series(records, agent, "wrench_ee_N")
+        if t.size:
+            ax.plot(t, w[:, axis], lw=1.2, color="tab:blue")
+        _, thr = signal_series(records, agent, thr_name)
+        if thr.size:
+            ax.axhline(float(thr[0]), ls="--", color="red", lw=1, label=f"threshold {thr[0]:g} N")
+            ax.legend(loc="best", fontsize=8)
+        for tr in (t_contact, t_release):
+            if tr is not None:
+                ax.axvline(tr.t_s, ls="--", color="k", lw=0.8)
+        ax.set_ylabel(ylabel)
+        ax.set_title(title, fontsize=9, loc="left")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("simulation time [s]")
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def plot_timeline(records: Sequence[Record], path: str | Path) -> Path:
+    """State timeline of every agent on one time axis."""
+    agents = sorted({r.agent for r in records if isinstance(r, TransitionRecord)})
+    fig, ax = plt.subplots(figsize=(10, 1.2 + 1.1 * max(1, len(agents))))
+    cmap = plt.get_cmap("tab20")
+    colours: dict[str, tuple] = {}
+    t_end = max((r.t_s for r in records), default=1.0)
+    for row, agent in enumerate(agents):
+        for state, t0, t1 in state_intervals(records, agent, t_end):
+            top = state.split(".")[0]
+            colour = colours.setdefault(top, cmap(len(colours) % 20))
+            ax.broken_barh([(t0, max(t1 - t0, 1e-3))], (row - 0.4, 0.8), color=colour,
+                           edgecolor="white", lw=0.5)
+            if t1 - t0 > 0.04 * t_end:
+                ax.text((t0 + t1) / 2, row, state.split(".")[-1], ha="center", va="center",
+                        fontsize=7, clip_on=True)
+    ax.set_yticks(range(len(agents)), agents)
+    ax.set_xlabel("simulation time [s]")
+    ax.set_xlim(0, t_end if t_end > 0 else 1.0)
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in colours.values()]
+    if handles:
+        ax.legend(handles, list(colours), fontsize=7, ncol=min(6, len(handles)),
+                  loc="upper center", bbox_to_anchor=(0.5, -0.35))
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
