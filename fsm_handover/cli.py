@@ -48,6 +48,26 @@ def cmd_plugins(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_plot(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from fsm_handover.trace import read_trace
+    from fsm_handover.viz import plot_forces, plot_timeline
+
+    path = Path(args.trace)
+    if not path.is_file():
+        raise ConfigError("trace file not found", file=str(path))
+    try:
+        records = read_trace(path)
+    except (ValueError, OSError) as exc:
+        raise ConfigError(f"not a trace: {exc}", file=str(path)) from None
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(plot_forces(records, out / "forces.png"))
+    print(plot_timeline(records, out / "timeline.png"))
+    return EXIT_OK
+
+
 def cmd_schema(args: argparse.Namespace) -> int:
     from fsm_handover.config import field_docs
 
@@ -74,6 +94,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plugins", help="list the registered plugins by kind")
     p.set_defaults(func=cmd_plugins)
+
+    p = sub.add_parser("plot", help="redraw forces.png and timeline.png from a trace alone")
+    p.add_argument("trace", help="trace.jsonl written by a run")
+    p.add_argument("--out", default=".", help="output folder (default: current folder)")
+    p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("schema", help="list every scenario key with its type and default")
     p.set_defaults(func=cmd_schema)
