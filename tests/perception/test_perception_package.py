@@ -1,0 +1,25 @@
+"""Tests of the perception package surface: exports, registration, cheap import."""
+
+import subprocess
+import sys
+
+import fsm_handover.perception as perception
+
+from fsm_handover import plugins
+
+
+def test_public_names_are_exported():
+    """Every name in __all__ exists in the package."""
+    missing = [n for n in perception.__all__ if not hasattr(perception, n)]
+    assert missing == []
+
+
+def test_import_registers_detectors_without_loading_opencv():
+    """A fresh import registers "dnn" and "oracle" and imports neither cv2 nor yaml."""
+    code = (
+        "import sys, fsm_handover.perception, fsm_handover.plugins as p;"
+        "print(sorted(p._REGISTRY['detector']), 'cv2' in sys.modules, 'yaml' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["['dnn',", "'oracle']", "False", "False"]
+    assert plugins.get("detector", "dnn") is perception.DnnDetector
