@@ -85,7 +85,7 @@ def test_missing_file_exits_2():
         ("fsm.rate_hzz=5", "key 'fsm.rate_hzz': unknown key; did you mean 'rate_hz'"),
         ("fsm.rate_hz=[1, 2", "is not valid YAML"),
         ("fsm.rate_hz=fast", "key 'fsm.rate_hz': expected a number, found 'fast'"),
-        ("seed.x=1", "'seed' is 0 (int), not a mapping"),
+        ("seed.x=1", "'seed' is 1 (int), not a mapping"),
     ],
 )
 def test_bad_set_exits_2(override, expect):
