@@ -4,14 +4,14 @@ import math
 
 import numpy as np
 import pytest
+
+from fsm_handover.errors import FsmHandoverError
 from fsm_handover.perception import (
     Detection,
     average_precision,
     mean_average_precision,
     voc_ap,
 )
-
-from fsm_handover.errors import FsmHandoverError
 
 
 def _box(x, y, w=10.0, h=10.0):

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
-from fsm_handover.perception import CLASSES, Detection, Detector, box_iou, box_ious
 
 from fsm_handover.errors import FsmHandoverError
+from fsm_handover.perception import CLASSES, Detection, Detector, box_iou, box_ious
 
 
 def test_detection_stores_read_only_float_box():

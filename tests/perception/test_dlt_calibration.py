@@ -2,6 +2,9 @@
 
 import numpy as np
 import pytest
+
+from fsm_handover.errors import ConfigError
+from fsm_handover.frames import inv_T, make_T, rot_x, rot_z
 from fsm_handover.perception import (
     CalibrationError,
     CalibrationTarget,
@@ -15,9 +18,6 @@ from fsm_handover.perception import (
 )
 from fsm_handover.perception.dlt_calibration import project, rq3
 from fsm_handover.perception.synthetic_render import look_at, marker_texture, render_textures
-
-from fsm_handover.errors import ConfigError
-from fsm_handover.frames import inv_T, make_T, rot_x, rot_z
 
 K_TRUE = np.array([[610.0, 0.0, 322.0], [0.0, 604.0, 236.5], [0.0, 0.0, 1.0]])
 CUBE_CENTRE = np.array([0.15, 0.15, 0.15])

@@ -8,10 +8,10 @@ the letterbox padding and the [0, 1] scaling end to end.
 
 import numpy as np
 import pytest
-from fsm_handover.perception import Detection, DnnDetector, decode_yolo, letterbox
-from fsm_handover.perception.dnn_detector import nms_per_class
 
 from fsm_handover.errors import FsmHandoverError
+from fsm_handover.perception import Detection, DnnDetector, decode_yolo, letterbox
+from fsm_handover.perception.dnn_detector import nms_per_class
 
 # -- a minimal ONNX (protobuf) writer ------------------------------------------------------
 

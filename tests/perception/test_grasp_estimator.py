@@ -4,10 +4,10 @@ import math
 
 import numpy as np
 import pytest
-from fsm_handover.perception import Detection, GraspEstimationError, GraspEstimator
-from fsm_handover.perception.synthetic_render import look_at
 
 from fsm_handover.frames import inv_T, make_T, rot_x, rot_z
+from fsm_handover.perception import Detection, GraspEstimationError, GraspEstimator
+from fsm_handover.perception.synthetic_render import look_at
 
 # -- 2D synthetic shafts -------------------------------------------------------------------
 # Along-axis layout [px] from the shaft centre: body -120..120 (radius 6), bearings at -80

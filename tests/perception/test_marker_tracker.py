@@ -2,13 +2,13 @@
 
 import numpy as np
 import pytest
+
+from fsm_handover.errors import FsmHandoverError
+from fsm_handover.frames import make_T, rot_x, rot_y, rot_z
 from fsm_handover.perception import MarkerTracker
 from fsm_handover.perception.marker_tracker import marker_object_points
 from fsm_handover.perception.synthetic_render import render_markers
 from fsm_handover.sim_backends.base import RGBDFrame
-
-from fsm_handover.errors import FsmHandoverError
-from fsm_handover.frames import make_T, rot_x, rot_y, rot_z
 
 K = np.array([[600.0, 0.0, 319.5], [0.0, 600.0, 239.5], [0.0, 0.0, 1.0]])
 SIZE = (640, 480)

@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
-from fsm_handover.perception import Detection, Detector, OracleDetector
 
 from fsm_handover import plugins
 from fsm_handover.errors import FsmHandoverError
+from fsm_handover.perception import Detection, Detector, OracleDetector
 
 IMG = np.zeros((480, 640, 3), np.uint8)
 TRUTH = [

@@ -4,7 +4,6 @@ import subprocess
 import sys
 
 import fsm_handover.perception as perception
-
 from fsm_handover import plugins
 
 

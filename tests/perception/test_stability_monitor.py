@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
-from fsm_handover.perception import StabilityMonitor
 
 from fsm_handover.errors import FsmHandoverError
+from fsm_handover.perception import StabilityMonitor
 
 DT_S = 1.0 / 30.0
 THRESHOLD_M = 0.005
