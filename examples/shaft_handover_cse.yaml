@@ -12,7 +12,7 @@ robots:
     base: {xyz_m: [0.0, 0.0, 0.0], rpy_deg: [0.0, 0.0, 0.0]}
     camera: {width_px: 640, height_px: 480, hfov_deg: 69.0, rate_hz: 10.0}   # D435-like
   receiver:
-    base: {xyz_m: [1.3, 0.0, 0.0], rpy_deg: [0.0, 0.0, 180.0]}
+    base: {xyz_m: [1.1, 0.0, 0.0], rpy_deg: [0.0, 0.0, 180.0]}
     camera: {width_px: 640, height_px: 480, hfov_deg: 70.0, rate_hz: 10.0}   # L515-like
 controllers:
   observer: {name: momentum, K_o_per_s: 100.0, deadzone_N: 3.0, deadzone_Nm: 1.0}
@@ -29,6 +29,6 @@ handover:
   release_threshold_N: -3.0
 scene:
   shaft: CSE
-  box: {xyz_m: [0.55, 0.0, 0.0], rpy_deg: [0.0, 0.0, 0.0]}
+  box: {xyz_m: [0.40, 0.35, 0.0], rpy_deg: [0.0, 0.0, 0.0]}
   box_pose_error_m: 0.03
   box_yaw_error_deg: 15.0

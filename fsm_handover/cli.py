@@ -100,6 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=".", help="output folder (default: current folder)")
     p.set_defaults(func=cmd_plot)
 
+    from fsm_handover import cli_perception
+
+    cli_perception.add_parsers(sub, _add_set)
+
     p = sub.add_parser("schema", help="list every scenario key with its type and default")
     p.set_defaults(func=cmd_schema)
     return parser

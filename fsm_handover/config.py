@@ -81,7 +81,10 @@ class CameraCfg:
     depth_noise_std_m: float = spec(0.0, lo=0.0, hi=0.1)
 
 
-PANDA_Q0 = (0.0, -0.4, 0.0, -2.2, 0.0, 1.8, 0.785)
+# Giver: wrist camera above the box, looking down. Receiver: hand pointing down, its camera
+# about 0.3 m above where the giver's marker will be at the exchange.
+GIVER_Q0 = (0.7961, 0.0423, 0.0079, -1.7101, 0.0, 1.7524, 0.0186)
+RECEIVER_Q0 = (-0.0665, -0.0898, -0.1257, -1.4185, -0.0116, 1.3293, 0.591)
 
 
 @dataclass(frozen=True)
@@ -89,9 +92,9 @@ class RobotCfg:
     """One Panda arm of the cell."""
 
     base: PoseCfg = spec(PoseCfg())
-    q0_rad: tuple[float, float, float, float, float, float, float] = PANDA_Q0
+    q0_rad: tuple[float, float, float, float, float, float, float] = GIVER_Q0
     camera: CameraCfg = spec(CameraCfg())
-    grip_force_N: float = spec(20.0, lo=1.0, hi=140.0)
+    grip_force_N: float = spec(30.0, lo=1.0, hi=140.0)
 
 
 @dataclass(frozen=True)
@@ -100,7 +103,12 @@ class RobotsCfg:
 
     giver: RobotCfg = spec(RobotCfg(base=PoseCfg((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))))
     receiver: RobotCfg = spec(
-        RobotCfg(base=PoseCfg((1.3, 0.0, 0.0), (0.0, 0.0, 180.0)), camera=CameraCfg(hfov_deg=70.0))
+        RobotCfg(
+            base=PoseCfg((1.1, 0.0, 0.0), (0.0, 0.0, 180.0)),
+            q0_rad=RECEIVER_Q0,
+            camera=CameraCfg(hfov_deg=70.0, rate_hz=5.0),
+            grip_force_N=60.0,
+        )
     )
 
 
@@ -143,9 +151,9 @@ class IkCfg:
 
     name: str = spec("clik_qp", plugin="ik")
     solver: Literal[QP_SOLVERS] = "daqp"  # type: ignore[valid-type]
-    gain_per_s: float = spec(20.0, lo=0.0, lo_open=True, hi=1000.0)
-    damping: float = spec(1e-4, lo=0.0, hi=1.0)
-    posture_weight: float = spec(1e-3, lo=0.0, hi=10.0)
+    gain_per_s: float = spec(10.0, lo=0.0, lo_open=True, hi=1000.0)
+    damping: float = spec(1e-6, lo=0.0, hi=1.0)
+    posture_weight: float = spec(1e-5, lo=0.0, hi=10.0)
 
 
 @dataclass(frozen=True)
@@ -154,7 +162,7 @@ class ImpedanceCfg:
 
     name: str = spec("joint_impedance", plugin="controller")
     kp: vec(7) = spec((600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0), lo=0.0)
-    kd: vec(7) = spec((50.0, 50.0, 50.0, 50.0, 30.0, 25.0, 15.0), lo=0.0)
+    kd: vec(7) = spec((25.0, 25.0, 15.0, 25.0, 6.0, 5.0, 1.5), lo=0.0, doc="stable at 1 kHz")
 
 
 @dataclass(frozen=True)
@@ -206,6 +214,7 @@ class PerceptionCfg:
     detector: DetectorCfg = spec(DetectorCfg())
     marker: MarkerCfg = spec(MarkerCfg())
     detect_retries: int = spec(3, lo=0, hi=20)
+    camera_calibration: str = spec("", doc="calibration YAML of the giver's camera ('' = none)")
 
 
 @dataclass(frozen=True)
@@ -214,11 +223,16 @@ class HandoverCfg:
 
     contact_threshold_N: float = spec(-1.0, lo=-100.0, hi=0.0, doc="receiver f_z below this")
     release_threshold_N: float = spec(-3.0, lo=-100.0, hi=0.0, doc="giver f_x below this")
+    approach_standoff_m: float = spec(
+        0.22, lo=0.05, hi=1.0, doc="receiver TCP start, from the giver TCP along the shaft axis"
+    )
     approach_speed_mps: float = spec(0.03, lo=0.001, hi=0.5)
-    approach_travel_m: float = spec(0.20, lo=0.01, hi=1.0)
-    pull_distance_m: float = spec(0.15, lo=0.01, hi=1.0)
+    approach_travel_m: float = spec(0.16, lo=0.01, hi=1.0, doc="no contact after this travel")
+    pull_distance_m: float = spec(0.22, lo=0.01, hi=1.0)
+    pull_speed_mps: float = spec(0.04, lo=0.001, hi=0.5)
+    transport_speed_mps: float = spec(0.25, lo=0.01, hi=1.5)
     tug_of_war_N: float = spec(40.0, lo=1.0, hi=500.0)
-    marker_timeout_s: float = spec(20.0, lo=0.1, hi=600.0)
+    marker_timeout_s: float = spec(45.0, lo=0.1, hi=600.0)
     hold_timeout_s: float = spec(30.0, lo=0.1, hi=600.0)
 
 
@@ -230,10 +244,14 @@ class SceneCfg:
     """The cell: box on the table, the shaft inside it, and how roughly the box is placed."""
 
     shaft: Literal[SHAFTS] = "CSI"  # type: ignore[valid-type]
-    box: PoseCfg = spec(PoseCfg((0.55, 0.0, 0.0), (0.0, 0.0, 0.0)))
-    box_pose_error_m: float = spec(0.03, lo=0.0, hi=0.2)
-    box_yaw_error_deg: float = spec(15.0, lo=0.0, hi=180.0)
-    exchange: PoseCfg = spec(PoseCfg((0.65, 0.0, 0.45), (0.0, 90.0, 0.0)))
+    box: PoseCfg = spec(PoseCfg((0.40, 0.35, 0.0), (0.0, 0.0, 0.0)))
+    box_pose_error_m: float = spec(0.03, lo=0.0, hi=0.2, doc="true box offset, each of x, y")
+    box_yaw_error_deg: float = spec(15.0, lo=0.0, hi=180.0, doc="true box yaw offset")
+    shaft_margin_m: float = spec(0.03, lo=0.0, hi=0.2, doc="shaft placement margin in the box")
+    exchange: PoseCfg = spec(
+        PoseCfg((0.55, 0.0, 0.35), (0.0, 90.0, -90.0)),
+        doc="giver TCP at the exchange, in its base: x_e down (the shaft vertical), z_e along -y",
+    )
 
 
 @dataclass(frozen=True)

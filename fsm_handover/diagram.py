@@ -17,7 +17,7 @@ def _node_id(prefix: str, name: str) -> str:
 def _label(machine: StateMachine, src: str, outcome: str, guarded: bool) -> str:
     if outcome == TIMEOUT:
         t = machine.states[src].timeout_s
-        text = f"timeout ({t:g} s)"
+        text = f"timeout ({t:g} s)" if t is not None else "timeout"
     else:
         text = outcome
     return f"{text} [guard]" if guarded else text

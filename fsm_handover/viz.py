@@ -3,7 +3,7 @@
 Signal names read here (written by the runner): ``wrench_ee_N`` (6-vector, estimated ee
 wrench in the ee frame), ``release_threshold_N`` (giver) and ``contact_threshold_N``
 (receiver) at ``t_s = 0``. The physical-exchange phase runs from the receiver's
-``contact`` transition to the giver's ``released`` transition.
+``contact`` transition to the end of the giver's ``release`` state (fingers open).
 """
 
 from __future__ import annotations
@@ -33,11 +33,13 @@ def signal_series(
 
 
 def first_transition(
-    records: Iterable[Record], agent: str, outcome: str
+    records: Iterable[Record], agent: str, outcome: str | None = None, source: str | None = None
 ) -> TransitionRecord | None:
-    """The first transition of ``agent`` with ``outcome``, or ``None``."""
+    """The first transition of ``agent`` with ``outcome`` (and/or from ``source``), or None."""
     for r in records:
-        if isinstance(r, TransitionRecord) and r.agent == agent and r.outcome == outcome:
+        if not isinstance(r, TransitionRecord) or r.agent != agent:
+            continue
+        if (outcome is None or r.outcome == outcome) and (source is None or r.source == source):
             return r
     return None
 
@@ -64,7 +66,7 @@ def plot_forces(records: Sequence[Record], path: str | Path) -> Path:
     """Fig. 8 of the robot-to-robot paper: giver f_x and receiver f_z with thresholds."""
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     t_contact = first_transition(records, "receiver", "contact")
-    t_release = first_transition(records, "giver", "released")
+    t_release = first_transition(records, "giver", source="release")
     panels = (
         ("giver", 0, r"$\hat f_{g,x}$ [N]", "release_threshold_N", "(a) giver"),
         ("receiver", 2, r"$\hat f_{r,z}$ [N]", "contact_threshold_N", "(b) receiver"),

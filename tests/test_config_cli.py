@@ -104,7 +104,7 @@ def test_set_override_is_applied_and_validated():
     assert "shaft CSE" in r.stdout
     sc = config.load_scenario(EXAMPLE, ["robots.giver.base.xyz_m=[0.1, 0.2, 0.3]"])
     assert sc.robots.giver.base.xyz_m == (0.1, 0.2, 0.3)
-    assert sc.robots.receiver.base.xyz_m == (1.3, 0.0, 0.0)
+    assert sc.robots.receiver.base.xyz_m == (1.1, 0.0, 0.0)
 
 
 def test_defaults_are_the_papers_numbers():
@@ -124,7 +124,7 @@ def test_partial_nested_section_keeps_other_defaults():
     """Giving one key of a section keeps the section's other defaults, also non-class ones."""
     sc = config.validate({"robots": {"receiver": {"grip_force_N": 30}}})
     assert sc.robots.receiver.grip_force_N == 30.0
-    assert sc.robots.receiver.base.xyz_m == (1.3, 0.0, 0.0)
+    assert sc.robots.receiver.base.xyz_m == (1.4, 0.0, 0.0)
     assert sc.robots.receiver.camera.hfov_deg == 70.0
 
 

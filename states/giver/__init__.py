@@ -1,0 +1,1 @@
+"""The giver's phase states."""

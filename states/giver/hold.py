@@ -1,0 +1,42 @@
+"""Hold at the exchange pose under admittance with the giver's selection matrix.
+
+The giver stays rigid except along x_e, which becomes compliant when the estimated force
+along it is negative (S_g(1,1) = (1 - sgn f_x)/2, eq. 9), and it releases only when
+f_x < ``handover.release_threshold_N``. A timeout keeps the shaft held (never a drop).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fsm_handover.controllers import MotionGoal
+from fsm_handover.machine import State
+from fsm_handover.states.giver.transport import LOST_WIDTH_M
+from fsm_handover.states.motion import current_pose
+
+
+class Hold(State):
+    """Wait for the receiver's pull; ``pulled`` when f_x crosses the release threshold."""
+
+    outcomes = ("pulled", "lost")
+
+    def on_enter(self, ctx: Any) -> None:
+        T = ctx.control.goal.T_base_goal if ctx.control.goal is not None else current_pose(ctx)
+        ctx.control.set_goal(MotionGoal(T, mode="giver", label="hold"))
+        ctx.blackboard["min_fx_N"] = 0.0
+
+    def step(self, ctx: Any) -> str | None:
+        f_x = float(ctx.control.wrench_ee[0])
+        ctx.blackboard["min_fx_N"] = min(ctx.blackboard["min_fx_N"], f_x)
+        if ctx.robot.gripper.width_m < LOST_WIDTH_M:
+            return "lost"
+        if f_x < ctx.cfg.handover.release_threshold_N:
+            ctx.blackboard["release_force_N"] = f_x
+            return "pulled"
+        return None
+
+
+
+def keep_holding(ctx: Any, record: Any) -> None:
+    """Transition action to the safe final state: hold the shaft rigidly where it is."""
+    ctx.control.set_goal(MotionGoal(current_pose(ctx), label="keep_holding"))

@@ -1,0 +1,1 @@
+"""Human-to-robot handover: the receiver machine, its states and their helpers."""

@@ -1,0 +1,434 @@
+"""The receiver agent of the human-to-robot handover: what its states may ask of the robot.
+
+:class:`ReceiverAgent` composes, for the UR3 + Allegro hand behind a robot interface:
+
+- perception: the fixed camera, a detector plugin and the :class:`~.tracker.ObjectTracker`,
+  run at the camera rate while switched on;
+- the arm: a kinematic reference ``q_ref`` driven by the :class:`~.reach_qp.ReachQP` (reach),
+  a straight Cartesian lift, or a min-jerk joint motion (retract), tracked by joint impedance
+  (gravity and Coriolis compensated, Pinocchio model of the same URDF) with stiff or
+  compliant gains; a :class:`~fsm_handover.controllers.MomentumObserver` estimates the wrench
+  the world exerts on the hand (the load it carries);
+- the hand: open / close (position control with a force limit), settled when it stops;
+- its own tactile sense.
+
+The states see it through the small :class:`ReceiverIO` protocol, so that tests can script
+it. Time is the backend's simulation time only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from fsm_handover.controllers import JointImpedance, MomentumObserver, RobotModel
+from fsm_handover.errors import ConfigError, SolverError
+from fsm_handover.sim_backends.h2r_assets import FINGER_JOINTS, HAND_OPEN_RAD
+from fsm_handover.sim_backends.h2r_cell import TactileReading
+from fsm_handover.states.h2r.reach_qp import ReachGoal, ReachOutput, ReachQP
+from fsm_handover.states.h2r.tracker import ObjectEstimate, ObjectTracker
+
+# the pre-shape of the reach: fingers straight, thumb along the palm's +y (towards the
+# object's free end), below the grip point: nothing in the way of the object
+HAND_PRESHAPE_RAD: tuple[float, ...] = HAND_OPEN_RAD
+# a power grasp: fingers flexed, thumb opposed and flexed (targets beyond contact; the
+# force limit stops each joint on the object)
+HAND_CLOSED_RAD: tuple[float, ...] = (
+    0.0, 1.5, 1.5, 1.2,  # index
+    1.396, 0.9, 1.2, 1.2,  # thumb
+    0.0, 1.5, 1.5, 1.2,  # middle
+    0.0, 1.5, 1.5, 1.2,  # ring
+)
+if len(HAND_CLOSED_RAD) != len(FINGER_JOINTS):  # pragma: no cover - a definition bug
+    raise ConfigError("HAND_CLOSED_RAD must have one value per hand joint")
+
+
+@dataclass(frozen=True)
+class ReachStatus:
+    """Progress of the arm's current motion.
+
+    ``mode``: ``"idle"``, ``"reach"``, ``"lift"``, ``"joint"``, ``"hold"``; ``pos_err_m`` /
+    ``axis_err_rad``: reach errors (0 in other modes); ``clearance_m``: smallest distance to
+    the perceived human hand [m]; ``done``: the motion has arrived; ``failed``: the QP could
+    not be solved.
+    """
+
+    mode: str
+    pos_err_m: float
+    axis_err_rad: float
+    clearance_m: float
+    done: bool
+    failed: bool
+    approach_err_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class HandStatus:
+    """The hand: ``closing`` (a close was commanded), ``settled`` (its joints have stopped),
+    ``speed_radps`` (largest joint speed)."""
+
+    closing: bool
+    settled: bool
+    speed_radps: float
+
+
+@runtime_checkable
+class ReceiverIO(Protocol):
+    """What the receiver's states use (scripted in the tests)."""
+
+    def perception_on(self, on: bool) -> None: ...
+
+    @property
+    def latest(self) -> ObjectEstimate | None: ...
+
+    @property
+    def last_seen_s(self) -> float | None: ...
+
+    @property
+    def class_mass_kg(self) -> float: ...
+
+    def reach(self, goal: ReachGoal, p_goal_m: np.ndarray | None = None,
+              speed_mps: float | None = None) -> None: ...
+
+    def reach_status(self) -> ReachStatus: ...
+
+    def grip_pose(self) -> np.ndarray: ...
+
+    def hold(self) -> None: ...
+
+    def lift(self, dz_m: float, speed_mps: float) -> None: ...
+
+    def move_linear(self, dp_base_m: np.ndarray, speed_mps: float) -> None: ...
+
+    def zero_load(self) -> None: ...
+
+    def retract(self, duration_s: float) -> None: ...
+
+    def open_hand(self) -> None: ...
+
+    def close_hand(self) -> None: ...
+
+    def hand_status(self) -> HandStatus: ...
+
+    def tactile(self) -> TactileReading: ...
+
+    def load_N(self) -> float: ...
+
+    def set_compliant(self, on: bool) -> None: ...
+
+
+@dataclass(frozen=True)
+class ArmGains:
+    """Joint impedance gains of the UR3 [Nm/rad], [Nm s/rad], stiff and compliant."""
+
+    kp: tuple[float, ...] = (500.0, 500.0, 300.0, 80.0, 80.0, 40.0)
+    kd: tuple[float, ...] = (35.0, 35.0, 20.0, 3.0, 3.0, 1.5)
+    compliant_scale: float = 0.25
+
+
+def _min_jerk(tau: float) -> float:
+    t = min(max(tau, 0.0), 1.0)
+    return t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
+
+
+class ReceiverAgent:
+    """The receiver's controllers and perception behind :class:`ReceiverIO`.
+
+    Args:
+        robot: the robot interface (``read``, ``command_torque``, ``hand``, ``cameras``,
+            ``tactile``).
+        urdf_path: the robot's URDF (the same file the backend loaded).
+        detector: a detector plugin instance (``setup``/``detect``).
+        clock: returns simulation time [s].
+        dt_s: control period [s]; ik_every: QP every this many control ticks.
+        q_home_rad: home (and retract) configuration (6,).
+        reach_qp_kwargs: extra :class:`ReachQP` arguments.
+    """
+
+    def __init__(
+        self,
+        robot: Any,
+        urdf_path: str,
+        detector: Any,
+        clock: Callable[[], float],
+        *,
+        dt_s: float = 0.001,
+        ik_every: int = 4,
+        q_home_rad: np.ndarray | tuple[float, ...] = (0.0,) * 6,
+        gains: ArmGains | None = None,
+        reach_qp_kwargs: dict | None = None,
+        tracker: ObjectTracker | None = None,
+        observer_K_per_s: float = 60.0,
+        hand_force_limit_Nm: float | None = None,
+        reach_tol_m: float = 0.004,
+        reach_tol_rad: float = 0.05,
+    ) -> None:
+        self.robot = robot
+        self.clock = clock
+        self.dt_s = float(dt_s)
+        self.ik_every = int(ik_every)
+        if self.ik_every < 1:
+            raise ConfigError(f"ik_every must be >= 1, got {ik_every}", key="ik_every")
+        self.q_home = np.array(q_home_rad, dtype=float)
+        self.model = RobotModel(urdf_path, "grip_frame",
+                                dict(zip(FINGER_JOINTS, HAND_PRESHAPE_RAD, strict=True)))
+        kw = {"q_posture": self.q_home}
+        kw.update(reach_qp_kwargs or {})
+        self.qp = ReachQP(self.model, self.dt_s * self.ik_every, **kw)
+        self._e_max0 = self.qp.e_max
+        g = gains if gains is not None else ArmGains()
+        self.gains = g
+        tau_max = np.minimum(self.model.tau_max_Nm, 150.0)
+        self._imp_stiff = JointImpedance(g.kp, g.kd, tau_max, 1e5, self.dt_s)
+        s = g.compliant_scale
+        self._imp_soft = JointImpedance(
+            tuple(k * s for k in g.kp), tuple(k * np.sqrt(s) for k in g.kd), tau_max, 1e5,
+            self.dt_s,
+        )
+        self._imp = self._imp_stiff
+        self.observer = MomentumObserver(observer_K_per_s, self.dt_s, 0.0, 0.0)
+        self.detector = detector
+        self.detector.setup()
+        self.tracker = tracker if tracker is not None else ObjectTracker()
+        self.camera = robot.cameras["side"]
+        self.reach_tol_m, self.reach_tol_rad = float(reach_tol_m), float(reach_tol_rad)
+        self._hand_force = hand_force_limit_Nm
+        # run-time state
+        js = robot.read()
+        self.q_ref = js.q_rad.copy()
+        self._dq_ref = np.zeros(6)
+        self._mode = "hold"
+        self._goal: ReachGoal | None = None
+        self._p_goal: np.ndarray | None = None
+        self._last_out: ReachOutput | None = None
+        self._qp_failed = False
+        self._tick = 0
+        self._lift: tuple[np.ndarray, np.ndarray, float, float] | None = None
+        self._joint: tuple[np.ndarray, np.ndarray, float, float] | None = None
+        self._perceive = False
+        self._latest: ObjectEstimate | None = None
+        self._last_seen: float | None = None
+        self._last_frame_t: float | None = None
+        self._closing = False
+        self._hand_still_since: float | None = None
+        self._hand_speed = 0.0
+        self._wrench = np.zeros(6)
+        self._load_f = 0.0
+        self._load_bias = 0.0
+        self.n_frames = 0
+        self.n_detections = 0
+
+    # ------------------------------------------------------------------ perception
+    def perception_on(self, on: bool) -> None:
+        """Switch the camera pipeline on or off (rendering costs)."""
+        self._perceive = bool(on)
+
+    @property
+    def latest(self) -> ObjectEstimate | None:
+        """The most recent estimate (``None`` before the first)."""
+        return self._latest
+
+    @property
+    def last_seen_s(self) -> float | None:
+        """Time [s] of the frame that gave the most recent estimate."""
+        return self._last_seen
+
+    @property
+    def class_mass_kg(self) -> float:
+        """Expected mass [kg] of the tracked class (0 before a detection)."""
+        if self._latest is None:
+            return 0.0
+        return self.tracker.classes[self._latest.class_name].mass_kg
+
+    def perceive(self) -> None:
+        """Process a new camera frame if perception is on and one is due."""
+        if not self._perceive:
+            return
+        t = self.clock()
+        rate = self.camera.config.rate_hz
+        if self._last_frame_t is not None and t - self._last_frame_t < 1.0 / rate - 1e-9:
+            return
+        frame = self.camera.capture()
+        self._last_frame_t = t
+        self.n_frames += 1
+        dets = self.detector.detect(frame.rgb)
+        est = self.tracker.update(frame, dets)
+        if est is not None:
+            self._latest = est
+            self._last_seen = frame.t_s
+            self.n_detections += 1
+
+    # ------------------------------------------------------------------ arm
+    def reach(self, goal: ReachGoal, p_goal_m: np.ndarray | None = None,
+              speed_mps: float | None = None) -> None:
+        """Reach the grip point to ``goal`` (or to ``p_goal_m`` with ``goal``'s axes), at most
+        at about ``speed_mps`` [m/s] (default: the QP's cruise speed)."""
+        self.qp.e_max = self._e_max0 if speed_mps is None else float(speed_mps) / self.qp.kp
+        self._goal = goal
+        self._p_goal = None if p_goal_m is None else np.array(p_goal_m, dtype=float)
+        self._mode = "reach"
+        self._qp_failed = False
+        self._last_out = None
+
+    def reach_status(self) -> ReachStatus:
+        """Progress of the current motion."""
+        out = self._last_out
+        if self._mode == "reach":
+            if out is None:
+                return ReachStatus("reach", float("inf"), float("inf"), float("inf"), False,
+                                   self._qp_failed, float("inf"))
+            done = out.pos_err_m < self.reach_tol_m and out.axis_err_rad < self.reach_tol_rad
+            return ReachStatus("reach", out.pos_err_m, out.axis_err_rad, out.clearance_m, done,
+                               self._qp_failed, out.approach_err_rad)
+        if self._mode == "lift" and self._lift is not None:
+            done = self.clock() >= self._lift[3]
+            return ReachStatus("lift", 0.0, 0.0, float("inf"), done, False)
+        if self._mode == "joint" and self._joint is not None:
+            speed = float(np.abs(self.robot.read().dq_radps).max())
+            done = self.clock() >= self._joint[3] and speed < 0.05
+            return ReachStatus("joint", 0.0, 0.0, float("inf"), done, False)
+        return ReachStatus(self._mode, 0.0, 0.0, float("inf"), True, False)
+
+    def grip_pose(self) -> np.ndarray:
+        """``T_base_grip`` from the measured joints (model forward kinematics)."""
+        return self.qp.grip_pose(self.robot.read().q_rad)
+
+    def hold(self) -> None:
+        """Stop where the reference is."""
+        self._mode = "hold"
+
+    def lift(self, dz_m: float, speed_mps: float) -> None:
+        """Move the grip point straight up by ``dz_m`` [m] at ``speed_mps`` [m/s] (min-jerk)."""
+        self.move_linear(np.array([0.0, 0.0, float(dz_m)]), speed_mps)
+
+    def move_linear(self, dp_base_m: np.ndarray, speed_mps: float) -> None:
+        """Move the grip point by ``dp_base_m`` [m] (3,) on a straight line at about
+        ``speed_mps`` [m/s] peak (min-jerk), keeping the hand's orientation."""
+        T0 = self.qp.grip_pose(self.q_ref)
+        T1 = T0.copy()
+        dp = np.asarray(dp_base_m, dtype=float)
+        T1[:3, 3] += dp
+        t0 = self.clock()
+        dur = max(1.875 * float(np.linalg.norm(dp)) / max(speed_mps, 1e-6), 0.2)
+        self._lift = (T0, T1, t0, t0 + dur)
+        self._mode = "lift"
+
+    def retract(self, duration_s: float) -> None:
+        """Min-jerk joint motion from the reference to the home configuration."""
+        t0 = self.clock()
+        self._joint = (self.q_ref.copy(), self.q_home.copy(), t0, t0 + float(duration_s))
+        self._mode = "joint"
+
+    def move_joints(self, q_goal_rad: np.ndarray, duration_s: float) -> None:
+        """Min-jerk joint motion of the reference to ``q_goal_rad`` (6,) in ``duration_s``."""
+        t0 = self.clock()
+        q = np.clip(np.asarray(q_goal_rad, dtype=float), self.model.q_min_rad,
+                    self.model.q_max_rad)
+        self._joint = (self.q_ref.copy(), q, t0, t0 + max(float(duration_s), self.dt_s))
+        self._mode = "joint"
+
+    def joint_state(self):
+        """The measured joint state (q [rad], dq [rad/s], tau [Nm])."""
+        return self.robot.read()
+
+    def set_compliant(self, on: bool) -> None:
+        """Soft (``compliant_scale`` of the gains) or stiff joint impedance."""
+        imp = self._imp_soft if on else self._imp_stiff
+        if imp is not self._imp:
+            imp.reset(self._imp.last_tau_Nm)
+            self._imp = imp
+
+    # ------------------------------------------------------------------ hand
+    def open_hand(self) -> None:
+        """Open the hand into the reach pre-shape."""
+        self.robot.hand.command(np.array(HAND_PRESHAPE_RAD), self._hand_force)
+        self._closing = False
+        self._hand_still_since = None
+
+    def close_hand(self) -> None:
+        """Close the hand in a power grasp (each joint stops at its force limit)."""
+        self.robot.hand.command(np.array(HAND_CLOSED_RAD), self._hand_force)
+        self._closing = True
+        self._hand_still_since = None
+
+    def hand_status(self) -> HandStatus:
+        """Closing flag, settled (joints still for 0.1 s) and the largest joint speed."""
+        t = self.clock()
+        settled = self._hand_still_since is not None and t - self._hand_still_since >= 0.1
+        return HandStatus(self._closing, settled, self._hand_speed)
+
+    # ------------------------------------------------------------------ senses
+    def tactile(self) -> TactileReading:
+        """The robot's own contact sense."""
+        return self.robot.tactile()
+
+    def load_N(self) -> float:
+        """Vertical load the hand carries [N] (observer, filtered; > 0 = pulled down)."""
+        return self._load_f - self._load_bias
+
+    def zero_load(self) -> None:
+        """Take the present load as zero (before taking an object)."""
+        self._load_bias = self._load_f
+
+    # ------------------------------------------------------------------ the 1 kHz tick
+    def control_tick(self) -> None:
+        """Read the joints, advance the reference, command the torques, update estimates."""
+        js = self.robot.read()
+        q, dq = js.q_rad, js.dq_radps
+        t = self.clock()
+        self._tick += 1
+        mode = self._mode
+        if mode == "reach" and self._goal is not None:
+            if self._tick % self.ik_every == 0 or self._last_out is None:
+                try:
+                    out = self.qp.step(self.q_ref, self._goal, self._p_goal)
+                except SolverError:
+                    self._qp_failed = True
+                    self._dq_ref = np.zeros(6)
+                else:
+                    self._last_out = out
+                    self._dq_ref = out.dq_radps
+            self.q_ref = self.q_ref + self._dq_ref * self.dt_s
+        elif mode == "lift" and self._lift is not None:
+            T0, T1, t0, t1 = self._lift
+            s = _min_jerk((t - t0) / max(t1 - t0, 1e-9))
+            p_goal = (1 - s) * T0[:3, 3] + s * T1[:3, 3]
+            if self._tick % self.ik_every == 0:
+                goal = ReachGoal(p_goal, T0[:3, 1], T0[:3, 0], np.zeros((0, 3)))
+                try:
+                    out = self.qp.step(self.q_ref, goal)
+                    self._dq_ref = out.dq_radps
+                except SolverError:
+                    self._dq_ref = np.zeros(6)
+            self.q_ref = self.q_ref + self._dq_ref * self.dt_s
+        elif mode == "joint" and self._joint is not None:
+            qa, qb, t0, t1 = self._joint
+            s = _min_jerk((t - t0) / max(t1 - t0, 1e-9))
+            q_new = qa + s * (qb - qa)
+            self._dq_ref = (q_new - self.q_ref) / self.dt_s
+            self.q_ref = q_new
+        else:
+            self._dq_ref = np.zeros(6)
+        terms = self.model.terms(q, dq)
+        cmd = self._imp.step(q, dq, self.q_ref, terms, self._dq_ref)
+        self.robot.command_torque(cmd.tau_Nm)
+        obs = self.observer.update(q, dq, js.tau_Nm, terms)
+        # force only (3 unknowns, 6 joint torques): least squares, well conditioned even
+        # where the full 6x6 Jacobian is nearly singular
+        Jp = terms.J_world[:3]
+        f = np.linalg.solve(Jp @ Jp.T + 1e-4 * np.eye(3), Jp @ obs.tau_ext_Nm)
+        self._wrench = np.concatenate([f, np.zeros(3)])
+        a = min(1.0, self.dt_s / 0.03)
+        self._load_f += a * (-float(f[2]) - self._load_f)
+        # hand settling
+        if self._tick % 10 == 0:
+            _, dqh = self.robot.hand.read()
+            self._hand_speed = float(np.abs(dqh).max())
+            if self._hand_speed < 0.05:
+                if self._hand_still_since is None:
+                    self._hand_still_since = t
+            else:
+                self._hand_still_since = None

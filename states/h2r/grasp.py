@@ -1,0 +1,37 @@
+"""Grasp: close the fingers around the object."""
+
+from __future__ import annotations
+
+from fsm_handover.states.h2r._base import H2RContext, H2RState
+
+
+class Grasp(H2RState):
+    """Outcomes: ``grasped`` (the hand settled with the palm and at least ``min_fingers``
+    fingers touching; ``t_grasped_s`` on the blackboard), ``miss`` (settled without it),
+    ``wrong_contact`` (an arm link touches), ``timeout``."""
+
+    outcomes = ("grasped", "miss", "wrong_contact")
+    failures = ("miss", "wrong_contact")
+
+    def __init__(self, name: str = "grasp", *, min_fingers: int = 2, min_close_s: float = 0.25,
+                 timeout_s: float = 2.0) -> None:
+        super().__init__(name, timeout_s=timeout_s)
+        self.min_fingers = int(min_fingers)
+        self.min_close_s = float(min_close_s)
+
+    def on_enter(self, ctx: H2RContext) -> None:
+        ctx.io.hold()
+        ctx.io.close_hand()
+
+    def step(self, ctx: H2RContext) -> str | None:
+        io = ctx.io
+        tac = io.tactile()
+        if tac.arm:
+            ctx.blackboard["wrong_links"] = tac.links
+            return "wrong_contact"
+        if ctx.t_s - self.t_entered_s < self.min_close_s or not io.hand_status().settled:
+            return None
+        if tac.fingers >= self.min_fingers and (tac.palm or tac.fingers >= 3):
+            ctx.blackboard["t_grasped_s"] = ctx.t_s
+            return "grasped"
+        return "miss"

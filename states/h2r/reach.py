@@ -1,0 +1,98 @@
+"""Reach: QP CLIK of the grip point to the grasp point (thumb on the object's axis, a margin
+to the human's hand) in three legs: to a point beside the object and back along the fingers
+(``entry``; the fingertips stay short of the object while the hand turns), along the
+fingers to the pre-grasp point (``pre``), then slowly in along the palm normal until the grip
+pad touches (``approach``).
+
+The goal is frozen from the estimate that ended Track (the human holds still). A trained
+policy can replace the QP: see :mod:`fsm_handover.rl` (``PolicyReach``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fsm_handover.states.h2r._base import H2RContext, H2RState
+from fsm_handover.states.h2r.geometry import grasp_goal, pre_grasp_point, reach_distance_m
+
+
+class Reach(H2RState):
+    """Outcomes: ``reached`` (at the goal, or grip pad touching near it), ``unreachable``
+    (outside the workspace, QP failure, or no progress), ``wrong_contact`` (an arm link or a
+    hand part other than the palm touched something), ``timeout``.
+
+    ``pre_m``: pre-grasp distance [m]; ``approach_speed_mps``: speed of the last part [m/s];
+    ``press_m``: how far the goal lies inside the surface [m]; ``max_reach_m``,
+    ``min_reach_m``: workspace test from the shoulder [m]; ``stall_s``: no-progress window.
+    """
+
+    outcomes = ("reached", "unreachable", "wrong_contact")
+    failures = ("unreachable", "wrong_contact")
+
+    def __init__(self, name: str = "reach", *, pre_m: float = 0.07, entry_back_m: float = 0.14,
+                 approach_speed_mps: float = 0.08, press_m: float = 0.004,
+                 min_reach_m: float = 0.12, max_reach_m: float = 0.62, stall_s: float = 1.5,
+                 touch_tol_m: float = 0.015, timeout_s: float = 8.0) -> None:
+        super().__init__(name, timeout_s=timeout_s)
+        self.pre_m, self.approach_speed_mps, self.press_m = pre_m, approach_speed_mps, press_m
+        self.entry_back_m = entry_back_m
+        self.min_reach_m, self.max_reach_m = min_reach_m, max_reach_m
+        self.stall_s, self.touch_tol_m = stall_s, touch_tol_m
+        self._phase = "pre"
+        self._best = float("inf")
+        self._best_t = 0.0
+        self._goal = None
+
+    def on_enter(self, ctx: H2RContext) -> None:
+        est = ctx.blackboard.get("estimate") or ctx.io.latest
+        ctx.io.perception_on(False)
+        self._goal = None if est is None else grasp_goal(est, self.press_m)
+        self._phase = "entry"
+        self._best, self._best_t = float("inf"), ctx.t_s
+        if self._goal is not None:
+            d = reach_distance_m(self._goal.p_base_grip_m)
+            if self.min_reach_m <= d <= self.max_reach_m:
+                ctx.io.zero_load()
+                ctx.io.reach(self._goal, self._entry_point())
+                ctx.blackboard["goal"] = self._goal
+
+    def _entry_point(self):
+        g = self._goal
+        fingers = np.cross(g.n_base_approach, g.u_base_axis)
+        return pre_grasp_point(g, self.pre_m) - self.entry_back_m * fingers
+
+    def step(self, ctx: H2RContext) -> str | None:
+        io = ctx.io
+        goal = ctx.blackboard.get("goal")
+        if self._goal is None or goal is not self._goal:
+            return "unreachable"
+        tac = io.tactile()
+        if tac.arm or tac.hand_other:
+            ctx.blackboard["wrong_links"] = tac.links
+            ctx.blackboard["wrong_phase"] = self._phase
+            return "wrong_contact"
+        st = io.reach_status()
+        if st.failed:
+            return "unreachable"
+        err = st.pos_err_m + 0.05 * (st.axis_err_rad + st.approach_err_rad)
+        if err < self._best - 0.003:
+            self._best, self._best_t = err, ctx.t_s
+        elif ctx.t_s - self._best_t > self.stall_s:
+            return "unreachable"
+        aligned = st.axis_err_rad < 0.08 and st.approach_err_rad < 0.12
+        if self._phase == "entry":
+            if st.pos_err_m < 0.02 and aligned:
+                self._phase = "pre"
+                self._best, self._best_t = float("inf"), ctx.t_s
+                io.reach(self._goal, pre_grasp_point(self._goal, self.pre_m))
+            return None
+        if self._phase == "pre":
+            if st.pos_err_m < 0.01 and aligned:
+                self._phase = "approach"
+                self._best, self._best_t = float("inf"), ctx.t_s
+                io.reach(self._goal, speed_mps=self.approach_speed_mps)
+            return None
+        if st.done or (tac.grip and st.pos_err_m < self.touch_tol_m):
+            ctx.blackboard["reach_touch"] = bool(tac.grip)
+            return "reached"
+        return None

@@ -1,0 +1,308 @@
+"""QP closed-loop IK of the reach: grip point to a goal, thumb axis along the object's axis,
+a distance margin to the human's hand as a hard constraint.
+
+One velocity QP per call, in base-frame axes (Pinocchio ``LOCAL_WORLD_ALIGNED`` Jacobians
+at the grip frame)::
+
+    min_dq  ||J_p dq - v_p||^2 + ||W^1/2 (J_w dq - w_des)||^2 + lam ||dq||^2
+            + w_post ||dq - k_post (q_post - q)||^2
+    s.t.    lb <= dq <= ub                                   (position and velocity limits)
+            -n_i^T J_i dq <= max(k_d (d_i - d_margin), 0)    (for each avoidance point i)
+
+- ``v_p = k_p clip(p_goal - p_grip, e_max)``: the grip point's velocity toward the goal.
+- ``w_des = k_r log3(R_goal R^T)`` with ``R_goal = [n, u, n x u]``: ``u`` is the object's long
+  axis (the paper's orientation objective: the grip y axis, along the thumb, on the object
+  z axis) and ``n`` the approach direction (palm normal) chosen on the robot's side;
+  ``W = w_axis (I - y y^T) + w_about y y^T`` weighs the two axis-alignment directions by
+  ``w_axis`` and the rotation about the grip y axis (free in the paper) by ``w_about``.
+- ``d_i``: distance of avoidance point ``i`` of the hand (fingertips, palm corners, grip
+  point; a sphere of radius ``r_i``) to the nearest point of the perceived human hand,
+  ``n_i`` the unit vector from that point to point ``i``: a velocity damper that lets the
+  distance shrink at most at rate ``k_d (d_i - d_margin)``, and never below the margin.
+  ``dq = 0`` always satisfies it, so the QP stays feasible.
+"""
+
+from __future__ import annotations
+
+from ctypes import c_int
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import qpsolvers
+
+from fsm_handover.controllers import RobotModel
+from fsm_handover.errors import ConfigError, SolverError
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+# avoidance points of the hand: frame name -> radius [m] of the sphere around it
+DEFAULT_AVOID_POINTS: dict[str, float] = {
+    "grip_frame": 0.015,
+    "link_3.0_tip": 0.014,
+    "link_7.0_tip": 0.014,
+    "link_11.0_tip": 0.014,
+    "link_15.0_tip": 0.014,
+    "link_2.0": 0.015,
+    "link_6.0": 0.015,
+    "link_10.0": 0.015,
+    "link_14.0": 0.015,
+    "palm_corner_top_index": 0.012,
+    "palm_corner_top_ring": 0.012,
+    "palm_corner_bottom_index": 0.012,
+    "palm_corner_bottom_ring": 0.012,
+    "palm_back_centre": 0.03,
+}
+
+
+@dataclass(frozen=True)
+class ReachGoal:
+    """Where the reach goes.
+
+    ``p_base_grip_m``: goal of the grip point [m] (3,); ``u_base_axis``: the object's long
+    axis (unit, (3,)) that the grip y axis must follow; ``n_base_approach``: approach
+    direction (unit, (3,), perpendicular to the axis), the palm normal at the goal;
+    ``p_base_human_m``: points of the perceived human hand [m] (k, 3) (may be empty).
+    """
+
+    p_base_grip_m: np.ndarray
+    u_base_axis: np.ndarray
+    n_base_approach: np.ndarray
+    p_base_human_m: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("p_base_grip_m", "u_base_axis", "n_base_approach"):
+            v = np.array(getattr(self, name), dtype=float)
+            if v.shape != (3,) or not np.all(np.isfinite(v)):
+                raise ConfigError(f"expected 3 finite numbers, got {v!r}", key=name)
+            v.flags.writeable = False
+            object.__setattr__(self, name, v)
+        for name in ("u_base_axis", "n_base_approach"):
+            v = getattr(self, name)
+            if abs(np.linalg.norm(v) - 1.0) > 1e-6:
+                raise ConfigError(f"expected a unit vector, got norm {np.linalg.norm(v)}", key=name)
+        if abs(float(self.u_base_axis @ self.n_base_approach)) > 1e-6:
+            raise ConfigError("n_base_approach must be perpendicular to u_base_axis",
+                              key="n_base_approach")
+        h = np.array(self.p_base_human_m, dtype=float).reshape(-1, 3)
+        h.flags.writeable = False
+        object.__setattr__(self, "p_base_human_m", h)
+        n, u = self.n_base_approach, self.u_base_axis
+        R = np.column_stack([n, u, np.cross(n, u)])
+        R.flags.writeable = False
+        object.__setattr__(self, "_R", R)
+
+    @property
+    def R_base_goal(self) -> np.ndarray:
+        """Goal orientation of the grip frame: ``[n, u, n x u]`` (3, 3)."""
+        return self._R  # type: ignore[attr-defined]
+
+
+@dataclass(frozen=True)
+class ReachOutput:
+    """One reach step: ``dq_radps`` (6,), position error [m], axis error [rad] (angle
+    between grip y and the object axis), approach error [rad], the smallest clearance to the
+    human hand [m] (``inf`` without hand points) and ``active`` avoidance constraints."""
+
+    dq_radps: np.ndarray
+    pos_err_m: float
+    axis_err_rad: float
+    approach_err_rad: float
+    clearance_m: float
+    active: int
+
+
+def axis_error_rad(R_base_grip: np.ndarray, u_base_axis: np.ndarray) -> float:
+    """Angle between the grip y axis and the object axis [rad] (0 = the paper's optimum)."""
+    c = float(np.clip(R_base_grip[:, 1] @ np.asarray(u_base_axis, dtype=float), -1.0, 1.0))
+    return float(np.arccos(c))
+
+
+class ReachQP:
+    """The reach QP (see the module docstring).
+
+    Args:
+        model: the arm model (ee frame: the grip frame; hand joints locked).
+        dt_s: step used for the position-limit bounds [s].
+        gain_pos_per_s / gain_rot_per_s: task gains [1/s].
+        max_pos_err_m / max_rot_err_rad: error clipping (sets the cruise speed).
+        w_axis / w_about: weights of the axis alignment and of the rotation about grip y.
+        damping: ``lam`` [unitless]; posture_weight / posture_gain / q_posture: posture task.
+        velocity_scale: fraction of the URDF velocity limits used.
+        margin_m: kept distance between the hand's avoidance spheres and the human [m].
+        damper_gain_per_s: ``k_d`` [1/s]; activation_m: constraints only within this
+            distance [m]; avoid_points: frame -> sphere radius [m].
+        solver: a qpsolvers solver name.
+    """
+
+    def __init__(
+        self,
+        model: RobotModel,
+        dt_s: float = 0.002,
+        *,
+        gain_pos_per_s: float = 6.0,
+        gain_rot_per_s: float = 5.0,
+        max_pos_err_m: float = 0.05,
+        max_rot_err_rad: float = 0.4,
+        w_axis: float = 0.1,
+        w_about: float = 0.05,
+        damping: float = 1e-4,
+        posture_weight: float = 1e-4,
+        posture_gain: float = 1.0,
+        q_posture: np.ndarray | None = None,
+        velocity_scale: float = 0.8,
+        margin_m: float = 0.03,
+        damper_gain_per_s: float = 5.0,
+        activation_m: float = 0.12,
+        avoid_points: dict[str, float] | None = None,
+        solver: str = "daqp",
+    ) -> None:
+        if solver not in qpsolvers.available_solvers:
+            raise ConfigError(
+                f"unknown or unavailable QP solver '{solver}'; available: "
+                f"{', '.join(qpsolvers.available_solvers)}",
+                key="solver",
+            )
+        self.model = model
+        self._pm = model.pin_model
+        self._pd = self._pm.createData()
+        self.dt_s = float(dt_s)
+        self.kp, self.kr = float(gain_pos_per_s), float(gain_rot_per_s)
+        self.e_max, self.r_max = float(max_pos_err_m), float(max_rot_err_rad)
+        self.w_axis, self.w_about = float(w_axis), float(w_about)
+        n = model.nv
+        self._reg = np.eye(n) * (float(damping) + float(posture_weight))
+        self._w_post, self._k_post = float(posture_weight), float(posture_gain)
+        self._q_post = np.zeros(n) if q_posture is None else np.array(q_posture, dtype=float)
+        self._dq_max = float(velocity_scale) * np.minimum(model.dq_max_radps, 3.0)
+        self._q_lo, self._q_hi = model.q_min_rad + 0.02, model.q_max_rad - 0.02
+        self.margin_m = float(margin_m)
+        self.k_d = float(damper_gain_per_s)
+        self.activation_m = float(activation_m)
+        pts = DEFAULT_AVOID_POINTS if avoid_points is None else avoid_points
+        for name in pts:
+            if not self._pm.existFrame(name):
+                raise ConfigError(
+                    f"avoidance frame '{name}' not in the model; frames: "
+                    f"{', '.join(f.name for f in self._pm.frames)}",
+                    key="avoid_points",
+                )
+        self._avoid = [(self._pm.getFrameId(k), float(r)) for k, r in pts.items()]
+        self._avoid_ids = [f for f, _ in self._avoid]
+        self._avoid_r = np.array([r for _, r in self._avoid])
+        self._I3 = np.eye(3)
+        self._fid = self._pm.getFrameId(model.ee_frame)
+        self.solver = solver
+        self._daqp = None
+        if solver == "daqp":  # the same problem handed to daqp directly (a third of the cost)
+            import daqp
+
+            self._daqp = daqp.solve
+            self._A_none = np.zeros((0, n))
+            self._sense: dict[int, np.ndarray] = {}
+
+    def _solve(self, P, c, G, h, lb, ub) -> tuple[np.ndarray | None, str]:
+        if self._daqp is not None:
+            n = P.shape[0]
+            m = 0 if G is None else G.shape[0]
+            A = self._A_none if G is None else np.ascontiguousarray(G)
+            bu = ub if G is None else np.concatenate((ub, h))
+            bl = lb if G is None else np.concatenate((lb, np.full(m, -1e30)))
+            sense = self._sense.get(m)
+            if sense is None:
+                sense = self._sense[m] = np.zeros(n + m, dtype=c_int)
+            x, _, flag, _ = self._daqp(np.ascontiguousarray(P), c, A, bu, bl, sense)
+            return (x if flag > 0 else None), f"daqp exit flag {flag}"
+        try:
+            x = qpsolvers.solve_qp(P, c, G=G, h=h, lb=lb, ub=ub, solver=self.solver)
+        except Exception as exc:  # a solver's own error types vary
+            return None, f"{type(exc).__name__}: {exc}"
+        return x, "no solution"
+
+    def _kin(self, q: np.ndarray) -> None:
+        pin.computeJointJacobians(self._pm, self._pd, q)
+        pin.updateFramePlacements(self._pm, self._pd)
+
+    def grip_pose(self, q: np.ndarray) -> np.ndarray:
+        """``T_base_grip`` (4, 4) at ``q`` [rad]."""
+        pin.framesForwardKinematics(self._pm, self._pd, np.asarray(q, dtype=float))
+        return self._pd.oMf[self._fid].homogeneous
+
+    def clearance_m(self, q: np.ndarray, p_base_human_m: np.ndarray) -> float:
+        """Smallest distance between the avoidance spheres and the human points [m]."""
+        h = np.asarray(p_base_human_m, dtype=float).reshape(-1, 3)
+        if h.shape[0] == 0:
+            return float("inf")
+        pin.framesForwardKinematics(self._pm, self._pd, np.asarray(q, dtype=float))
+        best = float("inf")
+        for fid, r in self._avoid:
+            d = np.linalg.norm(h - self._pd.oMf[fid].translation, axis=1).min() - r
+            best = min(best, float(d))
+        return best
+
+    def step(self, q: np.ndarray, goal: ReachGoal,
+             p_goal_m: np.ndarray | None = None) -> ReachOutput:
+        """One QP from joint positions ``q`` [rad] (6,); ``p_goal_m`` overrides the goal point.
+
+        Raises :class:`SolverError` (with the problem) when the solver fails.
+        """
+        q = np.asarray(q, dtype=float)
+        pm, d = self._pm, self._pd
+        pin.computeJointJacobians(pm, d, q)
+        M = pin.updateFramePlacement(pm, d, self._fid)
+        R, p_g = M.rotation, M.translation
+        J = pin.getFrameJacobian(pm, d, self._fid, _LWA)
+        p_goal = goal.p_base_grip_m if p_goal_m is None else np.asarray(p_goal_m, dtype=float)
+        e_p = p_goal - p_g
+        ne = float(np.sqrt(e_p @ e_p))
+        v_p = self.kp * (e_p if ne <= self.e_max else e_p * (self.e_max / ne))
+        R_goal = goal.R_base_goal
+        w_err = pin.log3(R_goal @ R.T)
+        nw = float(np.sqrt(w_err @ w_err))
+        w_des = self.kr * (w_err if nw <= self.r_max else w_err * (self.r_max / nw))
+        y = R[:, 1]
+        yy = np.outer(y, y)
+        W = self.w_axis * (self._I3 - yy) + self.w_about * yy
+        Jp, Jw = J[:3], J[3:]
+        WJw = W @ Jw
+        P = Jp.T @ Jp + Jw.T @ WJw + self._reg
+        c = -(Jp.T @ v_p) - (WJw.T @ w_des)
+        if self._w_post:
+            c -= (self._w_post * self._k_post) * (self._q_post - q)
+        lb = np.minimum(np.maximum(-self._dq_max, (self._q_lo - q) / self.dt_s), 0.0)
+        ub = np.maximum(np.minimum(self._dq_max, (self._q_hi - q) / self.dt_s), 0.0)
+        G_rows, h_rows = [], []
+        clearance = float("inf")
+        H = goal.p_base_human_m
+        if H.shape[0]:
+            pts = np.array([pin.updateFramePlacement(pm, d, f).translation
+                            for f in self._avoid_ids])
+            diff = pts[:, None, :] - H[None, :, :]
+            dist = np.sqrt((diff * diff).sum(axis=2))
+            k = dist.argmin(axis=1)
+            rows = np.arange(len(self._avoid_ids))
+            dmin = dist[rows, k]
+            di = dmin - self._avoid_r
+            clearance = float(di.min())
+            for i in np.nonzero((di < self.activation_m) & (dmin > 1e-9))[0]:
+                nvec = diff[i, k[i]] / dmin[i]
+                Ji = pin.getFrameJacobian(pm, d, self._avoid_ids[i], _LWA)[:3]
+                G_rows.append(-(nvec @ Ji))
+                h_rows.append(max(self.k_d * (float(di[i]) - self.margin_m), 0.0))
+        G = np.array(G_rows) if G_rows else None
+        h = np.array(h_rows) if h_rows else None
+        dq, detail = self._solve(P, c, G, h, lb, ub)
+        if dq is None or not np.all(np.isfinite(dq)):
+            raise SolverError(
+                f"reach QP not solved by '{self.solver}' ({detail})",
+                problem=qpsolvers.Problem(P, c, G=G, h=h, lb=lb, ub=ub),
+            )
+        approach_err = float(np.arccos(np.clip(R[:, 0] @ goal.n_base_approach, -1.0, 1.0)))
+        return ReachOutput(
+            dq_radps=dq,
+            pos_err_m=float(ne),
+            axis_err_rad=axis_error_rad(R, goal.u_base_axis),
+            approach_err_rad=approach_err,
+            clearance_m=clearance,
+            active=len(h_rows),
+        )

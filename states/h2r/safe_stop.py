@@ -1,0 +1,48 @@
+"""The safe states: SafeRetreat (nothing held: open the hand, back away) and SafeHold
+(something may be held: keep the grip and the pose, never a silent release)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fsm_handover.states.h2r._base import H2RContext, H2RState
+
+
+class SafeRetreat(H2RState):
+    """Open the hand and back away from where the hand is. Outcome ``done`` (or ``timeout``)."""
+
+    outcomes = ("done",)
+
+    def __init__(self, name: str = "safe_retreat", *, back_m: float = 0.08,
+                 speed_mps: float = 0.15, timeout_s: float = 3.0) -> None:
+        super().__init__(name, timeout_s=timeout_s)
+        self.back_m, self.speed_mps = back_m, speed_mps
+
+    def on_enter(self, ctx: H2RContext) -> None:
+        io = ctx.io
+        io.perception_on(False)
+        io.set_compliant(False)
+        io.open_hand()
+        T = io.grip_pose()
+        io.move_linear(-self.back_m * np.asarray(T[:3, 0]) + np.array([0.0, 0.0, 0.02]),
+                       self.speed_mps)
+
+    def step(self, ctx: H2RContext) -> str | None:
+        return "done" if ctx.io.reach_status().done else None
+
+
+class SafeHold(H2RState):
+    """Keep the grip and hold still for ``hold_s`` [s]; outcome ``done``."""
+
+    outcomes = ("done",)
+
+    def __init__(self, name: str = "safe_hold", *, hold_s: float = 0.5) -> None:
+        super().__init__(name)
+        self.hold_s = float(hold_s)
+
+    def on_enter(self, ctx: H2RContext) -> None:
+        ctx.io.set_compliant(True)
+        ctx.io.hold()
+
+    def step(self, ctx: H2RContext) -> str | None:
+        return "done" if ctx.t_s - self.t_entered_s >= self.hold_s else None

@@ -1,0 +1,45 @@
+"""TakeLoad: lift a little with a compliant arm until the human has let go (felt as the
+full expected weight in the hand), never releasing the object."""
+
+from __future__ import annotations
+
+from fsm_handover.states.h2r._base import H2RContext, H2RState
+
+
+class TakeLoad(H2RState):
+    """Outcomes: ``released`` (the load felt stays above ``load_fraction`` of the class's
+    expected weight for ``hold_s`` after the lift), ``dropped`` (no finger touches any more),
+    ``timeout`` (the human keeps holding: the caller holds safely)."""
+
+    outcomes = ("released", "dropped")
+    failures = ("dropped",)
+
+    def __init__(self, name: str = "take_load", *, lift_m: float = 0.04,
+                 speed_mps: float = 0.06, load_fraction: float = 0.7, hold_s: float = 0.15,
+                 gravity_mps2: float = 9.81, timeout_s: float = 5.0) -> None:
+        super().__init__(name, timeout_s=timeout_s)
+        self.lift_m, self.speed_mps = lift_m, speed_mps
+        self.load_fraction, self.hold_s = load_fraction, hold_s
+        self.gravity = gravity_mps2
+        self._since: float | None = None
+
+    def on_enter(self, ctx: H2RContext) -> None:
+        self._since = None
+        ctx.io.set_compliant(True)
+        ctx.io.lift(self.lift_m, self.speed_mps)
+
+    def step(self, ctx: H2RContext) -> str | None:
+        io = ctx.io
+        tac = io.tactile()
+        if tac.fingers == 0 and not tac.palm:
+            return "dropped"
+        weight = io.class_mass_kg * self.gravity
+        if io.reach_status().done and io.load_N() >= self.load_fraction * weight:
+            if self._since is None:
+                self._since = ctx.t_s
+            if ctx.t_s - self._since >= self.hold_s:
+                ctx.blackboard["load_N"] = io.load_N()
+                return "released"
+        else:
+            self._since = None
+        return None

@@ -1,0 +1,44 @@
+"""Track: follow the object until the human's hand is nearly still."""
+
+from __future__ import annotations
+
+from fsm_handover.states.h2r._base import H2RContext, H2RState
+from fsm_handover.states.h2r.tracker import StillnessMonitor
+
+
+class Track(H2RState):
+    """Outcomes: ``still`` (the tracked grasp point is nearly still for ``hold_s``),
+    ``lost_track`` (no estimate for ``lost_after_s``), ``timeout``.
+
+    ``speed_mps`` [m/s], ``hold_s`` [s]: the stillness test; the estimate at the end goes to
+    the blackboard as ``estimate``.
+    """
+
+    outcomes = ("still", "lost_track")
+    failures = ("lost_track",)
+
+    def __init__(self, name: str = "track", *, speed_mps: float = 0.03, hold_s: float = 0.3,
+                 lost_after_s: float = 0.6, timeout_s: float = 10.0) -> None:
+        super().__init__(name, timeout_s=timeout_s)
+        self.monitor = StillnessMonitor(speed_mps, hold_s)
+        self.lost_after_s = float(lost_after_s)
+        self._last_t: float | None = None
+
+    def on_enter(self, ctx: H2RContext) -> None:
+        self.monitor.reset()
+        self._last_t = None
+        ctx.io.perception_on(True)
+
+    def step(self, ctx: H2RContext) -> str | None:
+        io = ctx.io
+        seen = io.last_seen_s
+        if seen is None or ctx.t_s - seen > self.lost_after_s:
+            return "lost_track"
+        est = io.latest
+        if est is None or est.t_s == self._last_t:
+            return None
+        self._last_t = est.t_s
+        if self.monitor.update(est.t_s, est.p_base_grasp_m):
+            ctx.blackboard["estimate"] = est
+            return "still"
+        return None

@@ -1,0 +1,106 @@
+"""The giver's and the receiver's machines, as data (states + transition tables)."""
+
+from __future__ import annotations
+
+from fsm_handover.config import Scenario
+from fsm_handover.machine import Branch, StateMachine
+from fsm_handover.states.giver.detect import Detect
+from fsm_handover.states.giver.grasp import make_grasp
+from fsm_handover.states.giver.hold import Hold, keep_holding
+from fsm_handover.states.giver.release import Release
+from fsm_handover.states.giver.retreat import Retreat
+from fsm_handover.states.giver.transport import Transport
+from fsm_handover.states.motion import WaitGripper
+from fsm_handover.states.receiver.align import make_align
+from fsm_handover.states.receiver.approach import ApproachUntilContact
+from fsm_handover.states.receiver.carry import BackOff, Carry
+from fsm_handover.states.receiver.close import Close
+from fsm_handover.states.receiver.pull_away import PullAway, stop_pulling
+from fsm_handover.states.receiver.wait_stable_marker import WaitStableMarker
+
+GIVER_FINALS = ("done", "detect_failed", "grasp_failed", "object_lost", "transport_failed",
+                "receiver_absent")
+RECEIVER_FINALS = ("done", "marker_never_stable", "align_failed", "no_contact",
+                   "grasp_failed", "object_lost", "giver_kept")
+
+
+def giver_machine(sc: Scenario) -> StateMachine:
+    """Detect -> Grasp -> Transport -> Hold -> Release -> Retreat -> done."""
+    h = sc.handover
+    states = [
+        Detect("detect", timeout_s=30.0),
+        make_grasp("grasp"),
+        WaitGripper("recover", "open"),
+        Transport("transport", timeout_s=30.0),
+        Hold("hold", timeout_s=h.hold_timeout_s),
+        Release("release"),
+        Retreat("retreat"),
+    ]
+    table = {
+        ("detect", "found"): "grasp",
+        ("detect", "not_found"): "detect_failed",
+        ("detect", "timeout"): "detect_failed",
+        ("grasp", "grasped"): "transport",
+        ("grasp", "missed_grip"): "recover",
+        ("grasp", "unreachable"): "recover",
+        ("grasp", "timeout"): "recover",
+        ("recover", "settled"): "grasp_failed",
+        ("recover", "empty"): "grasp_failed",
+        ("recover", "timeout"): "grasp_failed",
+        ("transport", "arrived"): "hold",
+        ("transport", "unreachable"): "transport_failed",
+        ("transport", "timeout"): "transport_failed",
+        ("transport", "lost"): "object_lost",
+        ("hold", "pulled"): "release",
+        ("hold", "lost"): "object_lost",
+        ("hold", "timeout"): Branch("receiver_absent", action=keep_holding),
+        ("release", "settled"): "retreat",
+        ("release", "empty"): "retreat",
+        ("release", "timeout"): "retreat",
+        ("retreat", "arrived"): "done",
+        ("retreat", "unreachable"): "done",
+        ("retreat", "timeout"): "done",
+    }
+    return StateMachine(states, table, initial="detect", final=GIVER_FINALS, name="giver",
+                        max_chain=sc.fsm.max_chain)
+
+
+def receiver_machine(sc: Scenario) -> StateMachine:
+    """WaitStableMarker -> Align -> ApproachUntilContact -> Close -> PullAway -> Carry."""
+    h = sc.handover
+    states = [
+        WaitStableMarker("wait_marker", timeout_s=h.marker_timeout_s),
+        make_align("align"),
+        ApproachUntilContact("approach"),
+        Close("close"),
+        PullAway("pull_away", timeout_s=h.hold_timeout_s),
+        Carry("carry"),
+        BackOff("back_off"),
+        WaitGripper("open_empty", "open"),
+    ]
+    table = {
+        ("wait_marker", "stable"): "align",
+        ("wait_marker", "timeout"): "marker_never_stable",
+        ("align", "aligned"): "approach",
+        ("align", "unreachable"): "align_failed",
+        ("align", "timeout"): "align_failed",
+        ("approach", "contact"): "close",
+        ("approach", "no_contact"): "back_off",
+        ("back_off", "arrived"): "no_contact",
+        ("back_off", "unreachable"): "no_contact",
+        ("back_off", "timeout"): "no_contact",
+        ("close", "settled"): "pull_away",
+        ("close", "empty"): "open_empty",
+        ("close", "timeout"): "open_empty",
+        ("open_empty", "settled"): "grasp_failed",
+        ("open_empty", "empty"): "grasp_failed",
+        ("open_empty", "timeout"): "grasp_failed",
+        ("pull_away", "holding"): "carry",
+        ("pull_away", "lost"): "object_lost",
+        ("pull_away", "timeout"): Branch("giver_kept", action=stop_pulling),
+        ("carry", "arrived"): "done",
+        ("carry", "unreachable"): "done",
+        ("carry", "timeout"): "done",
+    }
+    return StateMachine(states, table, initial="wait_marker", final=RECEIVER_FINALS,
+                        name="receiver", max_chain=sc.fsm.max_chain)

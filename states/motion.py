@@ -1,0 +1,156 @@
+"""Motion primitives shared by the phase states: move to a pose, wait for the gripper.
+
+Poses are computed on entry from the agent's context (its blackboard, its own model) and
+handed to the agent's controller as a :class:`~fsm_handover.controllers.MotionGoal`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from fsm_handover.controllers import MotionGoal
+from fsm_handover.frames import make_T
+from fsm_handover.machine import State
+
+PoseFn = Callable[[Any], np.ndarray]
+
+
+def current_pose(ctx: Any) -> np.ndarray:
+    """The agent's measured TCP pose in its base frame (from its own model)."""
+    st = ctx.control.status
+    if st is None:
+        q = ctx.robot.read().q_rad
+        return ctx.control.model.fk(q)
+    return st.T_base_ee.copy()
+
+
+def translated(T: np.ndarray, d_base_m: np.ndarray) -> np.ndarray:
+    """``T`` moved by ``d_base_m`` [m] (base axes)."""
+    out = T.copy()
+    out[:3, 3] = out[:3, 3] + np.asarray(d_base_m, dtype=float)
+    return out
+
+
+def frame_from_axes(p_m: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Right-handed pose with z along ``z`` and x along ``x`` made orthogonal to it."""
+    z = np.asarray(z, dtype=float) / np.linalg.norm(z)
+    x = np.asarray(x, dtype=float) - np.dot(x, z) * z
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return make_T(np.column_stack([x, y, z]), p_m)
+
+
+class MoveTo(State):
+    """Move the TCP to a pose computed on entry; ``arrived`` once there and settled.
+
+    ``unreachable`` when the motion has ended but the pose error stays above tolerance for
+    ``stall_s``. ``mode``/``S`` choose rigid or compliant (admittance) motion.
+    """
+
+    outcomes = ("arrived", "unreachable")
+
+    def __init__(
+        self,
+        name: str,
+        target: PoseFn,
+        *,
+        speed_mps: float | Callable[[Any], float] = 0.2,
+        mode: str = "rigid",
+        S: tuple[float, ...] = (0.0,) * 6,
+        tol_m: float = 0.004,
+        tol_rad: float = 0.03,
+        settle_s: float = 0.1,
+        stall_s: float = 1.5,
+        timeout_s: float | None = None,
+    ) -> None:
+        super().__init__(name, timeout_s=timeout_s)
+        self.target, self.speed, self.mode, self.S = target, speed_mps, mode, S
+        self.tol_m, self.tol_rad, self.settle_s, self.stall_s = tol_m, tol_rad, settle_s, stall_s
+        self._t_end: float | None = None
+
+    def on_enter(self, ctx: Any) -> None:
+        T = self.target(ctx)
+        speed = self.speed(ctx) if callable(self.speed) else self.speed
+        ctx.blackboard[f"{self.name}.goal"] = T
+        ctx.control.set_goal(
+            MotionGoal(T, S=self.S, mode=self.mode, v_max_mps=speed, label=self.name)
+        )
+        self._t_end = None
+
+    def step(self, ctx: Any) -> str | None:
+        if not ctx.control.trajectory_done:
+            return None
+        if self._t_end is None:
+            self._t_end = ctx.t_s
+        dp, dr = ctx.control.pose_error()
+        if dp <= self.tol_m and dr <= self.tol_rad and ctx.t_s - self._t_end >= self.settle_s:
+            return "arrived"
+        if ctx.t_s - self._t_end >= self.stall_s:
+            ctx.note(f"{self.name}.stalled", (dp, dr))
+            return "unreachable"
+        return None
+
+
+class HoldStill(State):
+    """Keep the current pose (rigid) for ``duration_s``; outcome ``done``."""
+
+    outcomes = ("done",)
+
+    def __init__(self, name: str, duration_s: float) -> None:
+        super().__init__(name)
+        self.duration_s = duration_s
+
+    def on_enter(self, ctx: Any) -> None:
+        ctx.control.set_goal(MotionGoal(current_pose(ctx), label=self.name))
+
+    def step(self, ctx: Any) -> str | None:
+        return "done" if ctx.t_s - self.t_entered_s >= self.duration_s else None
+
+
+class WaitGripper(State):
+    """Command the gripper on entry, then wait until its width has settled.
+
+    ``action``: ``"open"`` or ``"close"`` (with ``force_N``). Outcomes: ``settled``, or for
+    a close, ``empty`` when the fingers closed on nothing (width below ``min_width_m``).
+    """
+
+    outcomes = ("settled", "empty")
+
+    def __init__(
+        self,
+        name: str,
+        action: str,
+        *,
+        force_N: Callable[[Any], float] | float = 20.0,
+        min_width_m: float = 0.008,
+        still_s: float = 0.25,
+        timeout_s: float = 3.0,
+    ) -> None:
+        super().__init__(name, timeout_s=timeout_s)
+        self.action, self.force, self.min_width_m, self.still_s = action, force_N, min_width_m, still_s
+        self._w = 0.0
+        self._t_still = 0.0
+
+    def on_enter(self, ctx: Any) -> None:
+        if self.action == "open":
+            ctx.robot.gripper.open()
+        else:
+            f = self.force(ctx) if callable(self.force) else self.force
+            ctx.robot.gripper.close(f)
+        self._w = ctx.robot.gripper.width_m
+        self._t_still = ctx.t_s
+
+    def step(self, ctx: Any) -> str | None:
+        w = ctx.robot.gripper.width_m
+        if abs(w - self._w) > 2e-4:
+            self._w, self._t_still = w, ctx.t_s
+            return None
+        if ctx.t_s - self._t_still < self.still_s or ctx.t_s - self.t_entered_s < 0.1:
+            return None
+        ctx.blackboard[f"{self.name}.width_m"] = w
+        if self.action == "close" and w < self.min_width_m:
+            return "empty"
+        return "settled"

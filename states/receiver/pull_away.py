@@ -1,0 +1,66 @@
+"""PullAway: move back along the shaft axis, compliant (S_r = I6), until the load is ours.
+
+While the giver still holds, the pull stretches both admittances and the estimated force
+along z_e grows with the travel; once the giver has let go it no longer depends on the
+motion and settles at the shaft's weight. ``holding`` when, after a pull was felt
+(f_z > ``pull_felt_N``) and the planned pull is over, f_z has stayed within
+``steady_band_N`` for ``settle_s`` while carrying something (f_z > ``carry_min_N``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fsm_handover.controllers import MotionGoal
+from fsm_handover.machine import State
+from fsm_handover.states.motion import current_pose
+
+S_R = (1.0,) * 6
+LOST_WIDTH_M = 0.006
+
+
+class PullAway(State):
+    """Pull; ``holding`` once the giver has let go, ``lost`` if the fingers close on air."""
+
+    outcomes = ("holding", "lost")
+
+    def __init__(self, name: str = "pull_away", *, settle_s: float = 0.4,
+                 steady_band_N: float = 0.6, pull_felt_N: float = 1.0, carry_min_N: float = 0.5,
+                 timeout_s: float | None = None) -> None:
+        super().__init__(name, timeout_s=timeout_s)
+        self.settle_s, self.band, self.felt, self.carry_min = (settle_s, steady_band_N,
+                                                              pull_felt_N, carry_min_N)
+        self._pulled = False
+        self._window: list[tuple[float, float]] = []
+
+    def on_enter(self, ctx: Any) -> None:
+        T = current_pose(ctx)
+        T[:3, 3] -= T[:3, 2] * ctx.cfg.handover.pull_distance_m
+        ctx.control.set_goal(MotionGoal(T, S=S_R, mode="compliant", label="pull",
+                                        v_max_mps=ctx.cfg.handover.pull_speed_mps))
+        self._pulled = False
+        self._window = []
+        ctx.blackboard["peak_pull_N"] = 0.0
+
+    def step(self, ctx: Any) -> str | None:
+        if ctx.robot.gripper.width_m < LOST_WIDTH_M:
+            return "lost"
+        f_z = float(ctx.control.wrench_ee[2])
+        ctx.blackboard["peak_pull_N"] = max(ctx.blackboard["peak_pull_N"], f_z)
+        self._pulled = self._pulled or f_z > self.felt
+        if not (self._pulled and ctx.control.trajectory_done):
+            return None
+        self._window.append((ctx.t_s, f_z))
+        while self._window and ctx.t_s - self._window[0][0] > self.settle_s:
+            self._window.pop(0)
+        values = [f for _, f in self._window]
+        spanned = ctx.t_s - self._window[0][0] >= self.settle_s - 1e-9
+        if spanned and max(values) - min(values) <= self.band and min(values) > self.carry_min:
+            ctx.blackboard["carried_N"] = f_z
+            return "holding"
+        return None
+
+
+def stop_pulling(ctx: Any, record: Any) -> None:
+    """Transition action to the safe final state: stop where it is, keep the grip."""
+    ctx.control.set_goal(MotionGoal(current_pose(ctx), label="stop_pulling"))
