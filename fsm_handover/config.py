@@ -224,12 +224,12 @@ class HandoverCfg:
     contact_threshold_N: float = spec(-1.0, lo=-100.0, hi=0.0, doc="receiver f_z below this")
     release_threshold_N: float = spec(-3.0, lo=-100.0, hi=0.0, doc="giver f_x below this")
     approach_standoff_m: float = spec(
-        0.22, lo=0.05, hi=1.0, doc="receiver TCP start, from the giver TCP along the shaft axis"
+        0.21, lo=0.05, hi=1.0, doc="receiver TCP start, from the giver TCP along the shaft axis"
     )
-    approach_speed_mps: float = spec(0.03, lo=0.001, hi=0.5)
+    approach_speed_mps: float = spec(0.05, lo=0.001, hi=0.5)
     approach_travel_m: float = spec(0.16, lo=0.01, hi=1.0, doc="no contact after this travel")
     pull_distance_m: float = spec(0.22, lo=0.01, hi=1.0)
-    pull_speed_mps: float = spec(0.04, lo=0.001, hi=0.5)
+    pull_speed_mps: float = spec(0.06, lo=0.001, hi=0.5)
     transport_speed_mps: float = spec(0.25, lo=0.01, hi=1.5)
     tug_of_war_N: float = spec(40.0, lo=1.0, hi=500.0)
     marker_timeout_s: float = spec(45.0, lo=0.1, hi=600.0)

@@ -13,7 +13,7 @@ from fsm_handover.states.giver.transport import Transport
 from fsm_handover.states.motion import WaitGripper
 from fsm_handover.states.receiver.align import make_align
 from fsm_handover.states.receiver.approach import ApproachUntilContact
-from fsm_handover.states.receiver.carry import BackOff, Carry
+from fsm_handover.states.receiver.back_off import BackOff
 from fsm_handover.states.receiver.close import Close
 from fsm_handover.states.receiver.pull_away import PullAway, stop_pulling
 from fsm_handover.states.receiver.wait_stable_marker import WaitStableMarker
@@ -66,7 +66,7 @@ def giver_machine(sc: Scenario) -> StateMachine:
 
 
 def receiver_machine(sc: Scenario) -> StateMachine:
-    """WaitStableMarker -> Align -> ApproachUntilContact -> Close -> PullAway -> Carry."""
+    """WaitStableMarker -> Align -> ApproachUntilContact -> Close -> PullAway -> done."""
     h = sc.handover
     states = [
         WaitStableMarker("wait_marker", timeout_s=h.marker_timeout_s),
@@ -74,7 +74,6 @@ def receiver_machine(sc: Scenario) -> StateMachine:
         ApproachUntilContact("approach"),
         Close("close"),
         PullAway("pull_away", timeout_s=h.hold_timeout_s),
-        Carry("carry"),
         BackOff("back_off"),
         WaitGripper("open_empty", "open"),
     ]
@@ -95,12 +94,9 @@ def receiver_machine(sc: Scenario) -> StateMachine:
         ("open_empty", "settled"): "grasp_failed",
         ("open_empty", "empty"): "grasp_failed",
         ("open_empty", "timeout"): "grasp_failed",
-        ("pull_away", "holding"): "carry",
+        ("pull_away", "holding"): "done",
         ("pull_away", "lost"): "object_lost",
         ("pull_away", "timeout"): Branch("giver_kept", action=stop_pulling),
-        ("carry", "arrived"): "done",
-        ("carry", "unreachable"): "done",
-        ("carry", "timeout"): "done",
     }
     return StateMachine(states, table, initial="wait_marker", final=RECEIVER_FINALS,
                         name="receiver", max_chain=sc.fsm.max_chain)

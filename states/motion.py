@@ -58,6 +58,7 @@ class MoveTo(State):
         target: PoseFn,
         *,
         speed_mps: float | Callable[[Any], float] = 0.2,
+        w_max_radps: float = 0.6,
         mode: str = "rigid",
         S: tuple[float, ...] = (0.0,) * 6,
         tol_m: float = 0.004,
@@ -68,6 +69,7 @@ class MoveTo(State):
     ) -> None:
         super().__init__(name, timeout_s=timeout_s)
         self.target, self.speed, self.mode, self.S = target, speed_mps, mode, S
+        self.w_max = w_max_radps
         self.tol_m, self.tol_rad, self.settle_s, self.stall_s = tol_m, tol_rad, settle_s, stall_s
         self._t_end: float | None = None
 
@@ -76,7 +78,9 @@ class MoveTo(State):
         speed = self.speed(ctx) if callable(self.speed) else self.speed
         ctx.blackboard[f"{self.name}.goal"] = T
         ctx.control.set_goal(
-            MotionGoal(T, S=self.S, mode=self.mode, v_max_mps=speed, label=self.name)
+            MotionGoal(T, S=self.S, mode=self.mode, v_max_mps=speed, w_max_radps=self.w_max,
+                       alpha_max_radps2=2.5 * self.w_max, a_max_mps2=max(0.5, 2.0 * speed),
+                       label=self.name)
         )
         self._t_end = None
 
@@ -130,7 +134,8 @@ class WaitGripper(State):
         timeout_s: float = 3.0,
     ) -> None:
         super().__init__(name, timeout_s=timeout_s)
-        self.action, self.force, self.min_width_m, self.still_s = action, force_N, min_width_m, still_s
+        self.action, self.force = action, force_N
+        self.min_width_m, self.still_s = min_width_m, still_s
         self._w = 0.0
         self._t_still = 0.0
 

@@ -47,12 +47,12 @@ def make_grasp(name: str = "grasp") -> CompositeState:
     """The grasp composite; outcomes ``grasped`` (final) and the bubbling ``missed``."""
     states = [
         MoveTo("pregrasp", lambda c: translated(grasp_pose(c), [0, 0, PREGRASP_HEIGHT_M]),
-               speed_mps=0.3, timeout_s=10.0),
-        MoveTo("descend", grasp_pose, speed_mps=0.08, tol_m=0.003, timeout_s=8.0),
+               speed_mps=0.3, w_max_radps=1.2, timeout_s=10.0),
+        MoveTo("descend", grasp_pose, speed_mps=0.1, tol_m=0.003, timeout_s=8.0),
         WaitGripper("close", "close", force_N=lambda c: c.cfg.robots.giver.grip_force_N),
         Verify("verify"),
         MoveTo("lift", lambda c: translated(c.blackboard["descend.goal"], [0, 0, LIFT_HEIGHT_M]),
-               speed_mps=0.1, tol_m=0.008, tol_rad=0.05, timeout_s=8.0),
+               speed_mps=0.15, tol_m=0.008, tol_rad=0.05, timeout_s=8.0),
     ]
     table = {
         ("pregrasp", "arrived"): "descend",

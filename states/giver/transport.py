@@ -17,6 +17,7 @@ class Transport(MoveTo):
     def __init__(self, name: str = "transport", **kw: Any) -> None:
         kw.setdefault("tol_m", 0.006)
         kw.setdefault("tol_rad", 0.04)
+        kw.setdefault("w_max_radps", 1.0)
         super().__init__(name, lambda c: c.knowledge.T_base_exchange,
                          speed_mps=lambda c: c.cfg.handover.transport_speed_mps, **kw)
 

@@ -42,8 +42,8 @@ def make_align(name: str = "align") -> CompositeState:
     """Orient in place, then move onto the axis at the approach start."""
     states = [
         MoveTo("orient", lambda c: approach_frame(c, current_pose(c)[:3, 3]), speed_mps=0.2,
-               timeout_s=10.0),
-        MoveTo("onto_axis", lambda c: approach_frame(c, start_point(c)), speed_mps=0.15,
+               w_max_radps=1.2, timeout_s=10.0),
+        MoveTo("onto_axis", lambda c: approach_frame(c, start_point(c)), speed_mps=0.2,
                tol_m=0.002, timeout_s=10.0),
     ]
     table = {("orient", "arrived"): "onto_axis", ("onto_axis", "arrived"): "aligned"}

@@ -57,6 +57,9 @@ class PullAway(State):
         spanned = ctx.t_s - self._window[0][0] >= self.settle_s - 1e-9
         if spanned and max(values) - min(values) <= self.band and min(values) > self.carry_min:
             ctx.blackboard["carried_N"] = f_z
+            # identify the payload from the raw (not dead-zoned) estimate along z_e
+            raw = float(ctx.control.status.observer.wrench_ee_raw[2])
+            ctx.blackboard["payload_kg"] = max(0.0, raw / 9.81)
             return "holding"
         return None
 

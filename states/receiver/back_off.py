@@ -1,4 +1,4 @@
-"""Carry: with the shaft in hand, back off and lift it, rigid."""
+"""BackOff: the receiver's safe retreat of its empty hand after a failed approach."""
 
 from __future__ import annotations
 
@@ -9,26 +9,11 @@ import numpy as np
 from fsm_handover.states.motion import MoveTo, current_pose
 
 
-def carry_pose(ctx: Any) -> np.ndarray:
-    """Back along -z_e by 0.08 m and up by 0.05 m, orientation kept."""
-    T = current_pose(ctx)
-    T[:3, 3] += -T[:3, 2] * 0.08 + np.array([0.0, 0.0, 0.05])
-    return T
-
-
 def back_off_pose(ctx: Any) -> np.ndarray:
     """Back along -z_e by 0.10 m (after a failed approach), orientation kept."""
     T = current_pose(ctx)
     T[:3, 3] -= T[:3, 2] * 0.10
     return T
-
-
-class Carry(MoveTo):
-    """Take the shaft away from the exchange pose, still compliant (S_r = I6)."""
-
-    def __init__(self, name: str = "carry", **kw: Any) -> None:
-        super().__init__(name, carry_pose, speed_mps=0.1, mode="compliant", S=(1.0,) * 6,
-                         tol_m=0.1, tol_rad=0.2, timeout_s=10.0, **kw)
 
 
 class BackOff(MoveTo):
