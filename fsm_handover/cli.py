@@ -40,6 +40,56 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _print_summary(s: dict) -> None:
+    fin = s.get("finals", {})
+    print(
+        f"{s['scenario']} seed {s['seed']} ({s.get('shaft_type')}): {s['outcome'].upper()} "
+        f"in {s['duration_s']:.2f} s sim, {s['wall_s']:.1f} s wall (rtf {s['rtf']}), "
+        f"giver -> {fin.get('giver')}, receiver -> {fin.get('receiver')}"
+    )
+    rel = s.get("release_force_N")
+    rel_text = "-" if rel is None else f"{rel:.2f} N"
+    print(
+        f"  contact at {s['contact_time_s']} s, release force {rel_text}, peak force "
+        f"giver {s['peak_force_N'].get('giver')} N / receiver {s['peak_force_N'].get('receiver')}"
+        f" N, dropped {s['object_dropped']}, peak RSS {s['peak_rss_mb']} MB"
+    )
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from fsm_handover.config import load_scenario
+    from fsm_handover.runner import run_episode
+
+    overrides = list(args.overrides) + (["backend.gui=true"] if args.gui else [])
+    sc = load_scenario(args.scenario, overrides)
+    out = Path(args.out) if args.out else Path("runs") / f"{sc.name}_seed{args.seed or sc.seed}"
+    res = run_episode(sc, seed=args.seed, out_dir=out, progress=True,
+                      scenario_name=str(args.scenario))
+    _print_summary(res.summary)
+    print(f"  wrote {out}/trace.jsonl, summary.json, forces.png, timeline.png, machines.mmd")
+    return EXIT_OK if res.summary["success"] else EXIT_FAILED
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    from fsm_handover.campaign_cli import run_campaign_command
+
+    return run_campaign_command(args)
+
+
+def cmd_diagram(args: argparse.Namespace) -> int:
+    from fsm_handover.config import load_scenario, validate
+    from fsm_handover.diagram import to_dot, to_mermaid
+    from fsm_handover.states.machines import giver_machine, receiver_machine
+
+    sc = load_scenario(args.scenario, args.overrides) if args.scenario else validate({})
+    machine = {"giver": giver_machine, "receiver": receiver_machine}[args.agent](sc)
+    print(to_mermaid(machine, title=args.agent) if args.format == "mermaid" else to_dot(machine),
+          end="")
+    return EXIT_OK
+
+
 def cmd_plugins(args: argparse.Namespace) -> int:
     from fsm_handover import plugins
 
@@ -91,6 +141,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", help="scenario YAML file")
     _add_set(p)
     p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("run", help="run one robot-to-robot handover episode (headless)")
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--seed", type=int, default=None, help="episode seed (default: the file's)")
+    p.add_argument("--out", default=None, help="output folder (default runs/<name>_seed<N>)")
+    p.add_argument("--gui", action="store_true", help="open the pybullet window")
+    _add_set(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("campaign", help="run N seeded trials in worker processes")
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--trials", type=int, default=10)
+    p.add_argument("--workers", type=int, default=None, help="default: the number of cores")
+    p.add_argument("--seed", type=int, default=0, help="campaign seed")
+    p.add_argument("--out", default=None, help="output folder (default runs/campaign_<name>)")
+    p.add_argument("--sweep", default=None, metavar="KEY=V1,V2,...",
+                   help="one group of trials per value of a scalar scenario key")
+    _add_set(p)
+    p.set_defaults(func=cmd_campaign)
+
+    p = sub.add_parser("diagram", help="print a machine as Mermaid or Graphviz DOT")
+    p.add_argument("agent", choices=("giver", "receiver"))
+    p.add_argument("--format", choices=("mermaid", "dot"), default="mermaid")
+    p.add_argument("--scenario", default=None, help="scenario whose limits to draw")
+    _add_set(p)
+    p.set_defaults(func=cmd_diagram)
 
     p = sub.add_parser("plugins", help="list the registered plugins by kind")
     p.set_defaults(func=cmd_plugins)

@@ -348,14 +348,37 @@ class StateMachine:
             return s.machine.active_path
         return f"{self._prefix}{s.name}"
 
-    def start(self, ctx: Any, *, agent: str | None = None) -> None:
-        """Enter the initial state (parent before child). Called by the first :meth:`tick`."""
+    def start(self, ctx: Any, *, agent: str | None = None, at: str | None = None) -> None:
+        """Enter the initial state (parent before child). Called by the first :meth:`tick`.
+
+        ``at``: a dotted state path to start in instead (scripted tests, resuming); its
+        composite ancestors are entered first, a composite target enters its initial child.
+        """
         if agent is not None:
             self.name = agent
         self._bind(agent or self.name, "", self._listeners, self)
         self.tick_count = 0
         self.outcome = None
-        self._enter(ctx, self.initial)
+        if at is None:
+            self._enter(ctx, self.initial)
+            return
+        m = self
+        parts = at.split(".")
+        for part in parts[:-1]:
+            s = m.states.get(part)
+            if not isinstance(s, CompositeState):
+                raise InvalidDefinition(f"machine '{self.name}': '{at}' is not a state path")
+            m.active = part
+            s.t_entered_s = float(ctx.t_s)
+            s.on_enter(ctx)
+            m = s.machine
+            m.outcome = None
+        if parts[-1] not in m.states:
+            raise InvalidDefinition(
+                f"machine '{self.name}': '{at}' is not a state path; known at that level: "
+                f"{sorted(m.states)}"
+            )
+        m._enter(ctx, parts[-1])
 
     def _enter(self, ctx: Any, name: str) -> None:
         self.active = name

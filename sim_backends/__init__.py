@@ -4,7 +4,42 @@ The pybullet backend registers itself as backend plugin ``"pybullet"`` when pybu
 imports; without pybullet only the protocol (:mod:`.base`) is available.
 """
 
-from fsm_handover.sim_backends.base import (
+import ctypes
+import os
+import sys
+
+
+def _import_pybullet_quietly() -> None:
+    """Import pybullet with its C-level "pybullet build time" banner sent to /dev/null,
+    so that command output (a diagram, a JSON line, an error message) stays clean."""
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        saved = (os.dup(1), os.dup(2))
+    except (OSError, ValueError, AttributeError):  # no real stdio: nothing to protect
+        return
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 1)
+        os.dup2(null, 2)
+        try:
+            import pybullet  # noqa: F401
+        except ImportError:
+            pass
+        try:
+            ctypes.CDLL(None).fflush(None)
+        except (OSError, AttributeError):
+            pass
+    finally:
+        for fd, dup in zip((1, 2), saved, strict=True):
+            os.dup2(dup, fd)
+            os.close(dup)
+        os.close(null)
+
+
+_import_pybullet_quietly()
+
+from fsm_handover.sim_backends.base import (  # noqa: E402
     Backend,
     Camera,
     Gripper,
@@ -14,7 +49,7 @@ from fsm_handover.sim_backends.base import (
     Truth,
 )
 
-try:  # import-guarded: registered only when pybullet is installed
+try:  # import-guarded: registered only when pybullet is installed  # noqa: E402
     from fsm_handover.sim_backends.cell_config import CameraConfig, CellConfig, RobotConfig
     from fsm_handover.sim_backends.pybullet_backend import PybulletBackend
 except ImportError:  # pragma: no cover - pybullet missing

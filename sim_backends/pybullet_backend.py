@@ -86,6 +86,24 @@ def _link_index(cid: int, uid: int) -> tuple[dict[str, int], dict[str, int]]:
 
 
 @register("backend", "pybullet")
+class SimClock:
+    """The simulation clock shared with the cameras: steps x dt [s], nothing else.
+
+    Cameras hold this object (not the backend), so that nothing reachable from one robot's
+    interface leads to the backend, the truth or the other robot.
+    """
+
+    __slots__ = ("dt_s", "n")
+
+    def __init__(self, dt_s: float) -> None:
+        self.dt_s = float(dt_s)
+        self.n = 0
+
+    def now(self) -> float:
+        """Simulation time [s]."""
+        return self.n * self.dt_s
+
+
 class PybulletBackend:
     """The robot-to-robot handover cell in pybullet (see the module docstring)."""
 
@@ -99,6 +117,7 @@ class PybulletBackend:
             raise BackendError("could not connect to pybullet")
         self._closed = False
         self._n = 0
+        self._clock = SimClock(float(c.dt_s))
         self._dt = float(c.dt_s)
         cid = self._cid
         try:
@@ -290,7 +309,7 @@ class PybulletBackend:
             T_world_base=T_world_base,
             T_hand_cam=self._T_hand_cam(rcfg),
             cfg=rcfg.camera,
-            clock=lambda: self.t_s,
+            clock=self._clock.now,
         )
         return PybulletRobot(
             name=name,
@@ -334,6 +353,7 @@ class PybulletBackend:
             self._apply_wrenches()
         p.stepSimulation(physicsClientId=self._cid)
         self._n += 1
+        self._clock.n = self._n
 
     def robot(self, name: str) -> PybulletRobot:
         """The robot interface of ``"giver"`` or ``"receiver"``."""

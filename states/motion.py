@@ -13,7 +13,7 @@ import numpy as np
 
 from fsm_handover.controllers import MotionGoal
 from fsm_handover.frames import make_T
-from fsm_handover.machine import State
+from fsm_handover.machine import InvalidDefinition, State
 
 PoseFn = Callable[[Any], np.ndarray]
 
@@ -117,11 +117,9 @@ class HoldStill(State):
 class WaitGripper(State):
     """Command the gripper on entry, then wait until its width has settled.
 
-    ``action``: ``"open"`` or ``"close"`` (with ``force_N``). Outcomes: ``settled``, or for
-    a close, ``empty`` when the fingers closed on nothing (width below ``min_width_m``).
+    ``action``: ``"open"`` or ``"close"`` (with ``force_N``). Outcomes: ``settled``, and for
+    a close also ``empty`` when the fingers closed on nothing (width below ``min_width_m``).
     """
-
-    outcomes = ("settled", "empty")
 
     def __init__(
         self,
@@ -133,7 +131,10 @@ class WaitGripper(State):
         still_s: float = 0.25,
         timeout_s: float = 3.0,
     ) -> None:
-        super().__init__(name, timeout_s=timeout_s)
+        if action not in ("open", "close"):
+            raise InvalidDefinition(f"WaitGripper '{name}': action must be 'open' or 'close'")
+        outcomes = ("settled", "empty") if action == "close" else ("settled",)
+        super().__init__(name, outcomes=outcomes, timeout_s=timeout_s)
         self.action, self.force = action, force_N
         self.min_width_m, self.still_s = min_width_m, still_s
         self._w = 0.0

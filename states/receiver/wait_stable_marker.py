@@ -1,10 +1,26 @@
-"""WaitStableMarker: render at the camera's rate until the giver's marker is still for 0.5 s."""
+"""WaitStableMarker: render at the camera's rate until the giver's marker is still for 0.5 s.
+
+Only a marker that faces the camera (its normal within ``perception.marker.
+max_view_angle_deg`` of the line of sight) counts: at the exchange pose the giver presents
+the marker to the receiver, while on its way (or at the box) the marker is seen edge-on.
+"""
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
+import numpy as np
+
 from fsm_handover.machine import State
+
+
+def facing(T_cam_marker: np.ndarray, marker_cfg: Any) -> bool:
+    """True if the marker's normal points back at the camera within the allowed angle."""
+    p = T_cam_marker[:3, 3]
+    n = T_cam_marker[:3, 2]
+    cos = float(-np.dot(n, p) / max(np.linalg.norm(p), 1e-9))
+    return cos >= math.cos(math.radians(marker_cfg.max_view_angle_deg))
 
 
 class WaitStableMarker(State):
@@ -30,6 +46,8 @@ class WaitStableMarker(State):
             return None
         self._last_t = frame.t_s
         est = ctx.perception.marker_tracker.track(frame, ctx.cfg.perception.marker.id)
+        if est is not None and not facing(est.T_cam_marker, ctx.cfg.perception.marker):
+            est = None
         if est is None:
             ctx.perception.stability.update(frame.t_s, None)
             return None

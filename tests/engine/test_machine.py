@@ -302,3 +302,14 @@ def test_same_inputs_same_trace():
         traces.append(rec.records)
     assert traces[0] == traces[1]
     assert len(traces[0]) == 3
+
+
+def test_start_at_a_nested_state():
+    """start(at=...) enters the composite ancestors, then the named child."""
+    log = []
+    m = _nested(log, ["ok"])
+    m.start(AgentContext(), at="grasp.close")
+    assert m.active_path == "grasp.close"
+    assert log == ["enter grasp", "enter close"]
+    with pytest.raises(InvalidDefinition, match="not a state path"):
+        m.start(AgentContext(), at="grasp.nope")
