@@ -85,7 +85,6 @@ def _link_index(cid: int, uid: int) -> tuple[dict[str, int], dict[str, int]]:
     return links, joints
 
 
-@register("backend", "pybullet")
 class SimClock:
     """The simulation clock shared with the cameras: steps x dt [s], nothing else.
 
@@ -104,6 +103,7 @@ class SimClock:
         return self.n * self.dt_s
 
 
+@register("backend", "pybullet")
 class PybulletBackend:
     """The robot-to-robot handover cell in pybullet (see the module docstring)."""
 
