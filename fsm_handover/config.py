@@ -205,6 +205,9 @@ class MarkerCfg:
     length_m: float = spec(0.10, lo=0.01, hi=1.0)
     stable_threshold_m: float = spec(0.005, lo=0.0, lo_open=True, hi=0.5)
     hold_s: float = spec(0.5, lo=0.0, hi=30.0)
+    max_view_angle_deg: float = spec(
+        40.0, lo=1.0, hi=90.0, doc="only a marker facing the camera this squarely counts"
+    )
 
 
 @dataclass(frozen=True)
@@ -241,13 +244,20 @@ SHAFTS = ("CSE", "CSI", "random")
 
 @dataclass(frozen=True)
 class SceneCfg:
-    """The cell: box on the table, the shaft inside it, and how roughly the box is placed."""
+    """The cell: box on the table, the shaft inside it, and how roughly the box is placed.
+
+    Fault injection: ``shaft_present: false`` puts the shaft on the table out of the giver's
+    view (nothing to detect); ``occlude_marker: true`` hangs a plate between the receiver's
+    camera and the exchange pose of the marker (visual only, nothing collides with it).
+    """
 
     shaft: Literal[SHAFTS] = "CSI"  # type: ignore[valid-type]
     box: PoseCfg = spec(PoseCfg((0.40, 0.35, 0.0), (0.0, 0.0, 0.0)))
     box_pose_error_m: float = spec(0.03, lo=0.0, hi=0.2, doc="true box offset, each of x, y")
     box_yaw_error_deg: float = spec(15.0, lo=0.0, hi=180.0, doc="true box yaw offset")
     shaft_margin_m: float = spec(0.03, lo=0.0, hi=0.2, doc="shaft placement margin in the box")
+    shaft_present: bool = True
+    occlude_marker: bool = False
     exchange: PoseCfg = spec(
         PoseCfg((0.55, 0.0, 0.35), (0.0, 90.0, -90.0)),
         doc="giver TCP at the exchange, in its base: x_e down (the shaft vertical), z_e along -y",

@@ -29,6 +29,7 @@ from fsm_handover.scene import (
     MARKER_RPY_IN_HAND_RAD,
     MARKER_XYZ_IN_HAND_M,
     T_world_base,
+    apply_scene_options,
     cell_config,
     draw_episode,
 )
@@ -179,6 +180,7 @@ def run_episode(
     backend = backend_cls(cell_config(sc, draw))
     rec = TraceRecorder()
     try:
+        apply_scene_options(sc, backend)
         giver, receiver = build_agents(sc, backend)
         agents = (giver, receiver)
         for a in agents:

@@ -27,6 +27,9 @@ MARKER_XYZ_IN_HAND_M = (-0.045, 0.0, 0.0)
 MARKER_RPY_IN_HAND_RAD = (-math.pi / 2, 0.0, math.pi / 2)
 GIVER_CAMERA_MOUNT = ((0.065, 0.0, 0.04), (0.0, 0.0, math.pi / 2))
 RECEIVER_CAMERA_MOUNT = ((0.065, 0.0, 0.04), (0.0, 0.0, math.pi / 2))
+# a tray: its 5 cm walls stay below the Panda hand's underside (3.7 cm above the TCP) when
+# the fingers close on a shaft lying on the floor, wherever it lies
+BOX_INNER_SIZE_M = (0.40, 0.26, 0.05)
 
 
 @dataclass(frozen=True)
@@ -53,7 +56,7 @@ def draw_episode(sc: Scenario, seed: int) -> EpisodeDraw:
     # the shaft lies in the box, its length mostly along the box's length, kept off the walls
     length = {"CSE": 0.30, "CSI": 0.25}[shaft]
     m = sc.scene.shaft_margin_m
-    inner_x, inner_y = 0.40, 0.26
+    inner_x, inner_y = BOX_INNER_SIZE_M[:2]
     yaw_in_box = rng.uniform(-0.35, 0.35) + (math.pi if rng.random() < 0.5 else 0.0)
     half_x = abs(math.cos(yaw_in_box)) * length / 2 + 0.03
     half_y = abs(math.sin(yaw_in_box)) * length / 2 + 0.03
@@ -109,6 +112,7 @@ def cell_config(sc: Scenario, draw: EpisodeDraw) -> object:
         giver=_robot(sc.robots.giver, "D435", draw.seed * 2 + 1, GIVER_CAMERA_MOUNT),
         receiver=_robot(sc.robots.receiver, "L515", draw.seed * 2 + 2, RECEIVER_CAMERA_MOUNT),
         box_xy_m=draw.box_xy_m,
+        box_inner_size_m=BOX_INNER_SIZE_M,
         box_yaw_rad=draw.box_yaw_rad,
         shaft_type=draw.shaft_type,
         shaft_xy_yaw_in_box=draw.shaft_xy_yaw_in_box,
@@ -122,3 +126,24 @@ def cell_config(sc: Scenario, draw: EpisodeDraw) -> object:
 def T_world_base(cfg: RobotCfg) -> np.ndarray:
     """Pose of a robot's base in the world."""
     return pose_from_xyz_rpy(cfg.base.xyz_m, np.radians(cfg.base.rpy_deg))
+
+
+def apply_scene_options(sc: Scenario, backend: object) -> None:
+    """Fault-injection options of ``scene`` applied to a built pybullet cell."""
+    from fsm_handover.frames import inv_T, make_T
+
+    if not sc.scene.shaft_present:
+        backend.set_body_pose("shaft", pose_from_xyz_rpy((-0.3, -0.6, 0.03), (0.0, 0.0, 0.0)))
+    if sc.scene.occlude_marker:
+        import pybullet as p
+
+        T_tcp = T_world_base(sc.robots.giver) @ pose_from_xyz_rpy(
+            sc.scene.exchange.xyz_m, np.radians(sc.scene.exchange.rpy_deg))
+        T_hand = T_tcp @ inv_T(make_T(np.eye(3), (0.0, 0.0, 0.1034)))
+        p_marker = (T_hand @ np.array([*MARKER_XYZ_IN_HAND_M, 1.0]))[:3]
+        cid = backend.client_id
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[0.15, 0.15, 0.003],
+                                  rgbaColor=[0.3, 0.3, 0.3, 1.0], physicsClientId=cid)
+        p.createMultiBody(baseMass=0.0, baseVisualShapeIndex=vis,
+                          basePosition=(p_marker + np.array([0.0, 0.0, 0.12])).tolist(),
+                          physicsClientId=cid)
