@@ -59,9 +59,14 @@ def _print_summary(s: dict) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from fsm_handover.campaign_cli import is_h2r
     from fsm_handover.config import load_scenario
     from fsm_handover.runner import run_episode
 
+    if is_h2r(args.scenario):
+        from fsm_handover.h2r import cli_run
+
+        return cli_run(args.scenario, list(args.overrides), args.seed, args.out)
     overrides = list(args.overrides) + (["backend.gui=true"] if args.gui else [])
     sc = load_scenario(args.scenario, overrides)
     out = Path(args.out) if args.out else Path("runs") / f"{sc.name}_seed{args.seed or sc.seed}"
@@ -142,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set(p)
     p.set_defaults(func=cmd_validate)
 
-    p = sub.add_parser("run", help="run one robot-to-robot handover episode (headless)")
+    p = sub.add_parser("run", help="run one handover episode (headless)")
     p.add_argument("scenario", help="scenario YAML file")
     p.add_argument("--seed", type=int, default=None, help="episode seed (default: the file's)")
     p.add_argument("--out", default=None, help="output folder (default runs/<name>_seed<N>)")

@@ -187,7 +187,7 @@ class FsmCfg:
 class DetectorCfg:
     """The shaft/bearing detector plugin."""
 
-    name: str = spec("oracle", plugin="detector")
+    name: str = spec("color", plugin="detector")
     model_path: str = ""
     config_path: str = ""
     score_threshold: float = spec(0.5, lo=0.0, hi=1.0)

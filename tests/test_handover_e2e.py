@@ -1,0 +1,100 @@
+"""End-to-end robot-to-robot episodes in headless pybullet, judged from the simulator's truth."""
+
+from __future__ import annotations
+
+import gc
+import types
+
+import pytest
+
+from fsm_handover.config import load_scenario, validate
+from fsm_handover.runner import build_agents, run_episode
+from fsm_handover.scene import cell_config, draw_episode
+
+EXAMPLE = "examples/shaft_handover_csi.yaml"
+FAST = ["handover.hold_timeout_s=4", "handover.marker_timeout_s=4", "episode_timeout_s=40"]
+
+
+def _reachable(root) -> list:
+    """Every object reachable from ``root`` through references (classes and modules, which
+    are shared code rather than state, are not followed)."""
+    seen, todo, out = {id(root)}, [root], []
+    while todo:
+        obj = todo.pop()
+        out.append(obj)
+        for ref in gc.get_referents(obj):
+            if isinstance(ref, (type, types.ModuleType)) or id(ref) in seen:
+                continue
+            seen.add(id(ref))
+            todo.append(ref)
+    return out
+
+
+def test_no_explicit_communication():
+    """Nothing reachable from one agent refers to the other agent, the backend or the truth."""
+    from fsm_handover.plugins import get
+
+    sc = validate({"perception": {"detector": {"name": "color"}}})
+    backend = get("backend", "pybullet")(cell_config(sc, draw_episode(sc, 0)))
+    try:
+        giver, receiver = build_agents(sc, backend)
+        forbidden = {id(backend), id(backend.truth)}
+        for me, other in ((giver, receiver), (receiver, giver)):
+            theirs = {id(other), id(other.ctx), id(other.ctx.robot), id(other.ctx.control),
+                      id(other.machine), id(other.ctx.camera), id(other.ctx.robot.gripper)}
+            ids = {id(o) for o in _reachable(me)}
+            assert not ids & theirs, f"{me.name} can reach {other.name}'s objects"
+            assert not ids & forbidden, f"{me.name} can reach the backend or its truth"
+    finally:
+        backend.close()
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    sc = load_scenario(EXAMPLE, ["perception.detector.name=color"])
+    return run_episode(sc, seed=1).summary
+
+
+def test_nominal_handover_succeeds(nominal):
+    """The CSI example hands the shaft over: received, released, nothing dropped."""
+    s = nominal
+    assert s["outcome"] == "success", s
+    assert s["finals"] == {"giver": "done", "receiver": "done"}
+    assert not s["object_dropped"]
+    assert s["release_force_N"] < -3.0
+    assert s["contact_time_s"] is not None
+    assert max(s["peak_force_N"].values()) <= 25.0
+
+
+def test_receiver_never_comes_giver_keeps_holding():
+    """With the receiver looking for another marker, the giver holds on: no drop, no release."""
+    sc = load_scenario(EXAMPLE, [*FAST, "perception.detector.name=color",
+                                 "perception.marker.id=3"])
+    s = run_episode(sc, seed=2).summary
+    assert s["finals"]["giver"] == "receiver_absent"
+    assert s["finals"]["receiver"] == "marker_never_stable"
+    assert s["outcome"] == "marker_never_stable"
+    assert not s["object_dropped"]
+    last = s["shaft_contacts"][-1][1]
+    assert "giver/panda_leftfinger" in last and "giver/panda_rightfinger" in last
+
+
+def test_marker_occluded():
+    """A plate hiding the marker leaves the receiver waiting; it times out safely."""
+    sc = load_scenario(EXAMPLE, [*FAST, "perception.detector.name=color",
+                                 "scene.occlude_marker=true"])
+    s = run_episode(sc, seed=3).summary
+    assert s["outcome"] == "marker_never_stable"
+    assert s["finals"]["giver"] == "receiver_absent"
+    assert not s["object_dropped"]
+
+
+def test_no_shaft_detected():
+    """With no shaft in view the giver gives up after its retries; nothing moves the shaft."""
+    sc = load_scenario(EXAMPLE, [*FAST, "perception.detector.name=color",
+                                 "scene.shaft_present=false"])
+    s = run_episode(sc, seed=4).summary
+    assert s["finals"]["giver"] == "detect_failed"
+    assert s["outcome"] == "detect_failed"
+    tries = [e for e in s["events"]["giver"] if e[1] == "detect.failed"]
+    assert len(tries) == sc.perception.detect_retries + 1
