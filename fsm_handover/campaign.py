@@ -66,14 +66,20 @@ def run_trials(
     *,
     workers: int | None = None,
     progress: bool = True,
+    on_result: Callable[[dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Run ``trial_fn`` on every job, in ``workers`` processes; results in job order."""
+    """Run ``trial_fn`` on every job, in ``workers`` processes; results in job order.
+
+    ``on_result(result)`` is called as each trial finishes (in completion order).
+    """
     workers = workers or os.cpu_count() or 1
     bar = Progress(len(jobs)) if progress else None
     results: list[dict[str, Any] | None] = [None] * len(jobs)
     if workers <= 1 or len(jobs) <= 1:
         for i, job in enumerate(jobs):
             results[i] = trial_fn(job)
+            if on_result:
+                on_result(results[i])
             if bar:
                 bar.update(note=str(results[i].get("outcome", "")))
     else:
@@ -82,6 +88,8 @@ def run_trials(
             for fut in as_completed(futures):
                 i = futures[fut]
                 results[i] = fut.result()
+                if on_result:
+                    on_result(results[i])
                 if bar:
                     bar.update(note=str(results[i].get("outcome", "")))
     return [r for r in results if r is not None]

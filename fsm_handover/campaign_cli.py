@@ -80,10 +80,13 @@ def run_campaign_command(args: argparse.Namespace) -> int:
         for gi, (extra, params) in enumerate(groups)
         for i, s in enumerate(seeds)
     ]
-    trials = run_trials(r2r_trial, jobs, workers=args.workers)
-    with (out / "trials.jsonl").open("w") as fh:
-        for t in trials:
+    with (out / "trials.jsonl").open("w") as fh:  # one line per trial as it finishes
+
+        def write(t: dict[str, Any]) -> None:
             fh.write(json.dumps(t) + "\n")
+            fh.flush()
+
+        trials = run_trials(r2r_trial, jobs, workers=args.workers, on_result=write)
     summary: dict[str, Any] = {"scenario": str(args.scenario), "seed": args.seed,
                                **summarize(trials)}
     if key is not None:
