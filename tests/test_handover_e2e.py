@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import gc
+import json
+import subprocess
+import sys
 import types
 
 import pytest
@@ -10,6 +13,7 @@ import pytest
 from fsm_handover.config import load_scenario, validate
 from fsm_handover.runner import build_agents, run_episode
 from fsm_handover.scene import cell_config, draw_episode
+from fsm_handover.trace import SignalRecord, TransitionRecord, read_trace
 
 EXAMPLE = "examples/shaft_handover_csi.yaml"
 FAST = ["handover.hold_timeout_s=4", "handover.marker_timeout_s=4", "episode_timeout_s=40"]
@@ -50,20 +54,43 @@ def test_no_explicit_communication():
 
 
 @pytest.fixture(scope="module")
-def nominal():
-    sc = load_scenario(EXAMPLE, ["perception.detector.name=color"])
-    return run_episode(sc, seed=1).summary
+def nominal(tmp_path_factory):
+    """The CSI example script run to its end, as a user would."""
+    out = tmp_path_factory.mktemp("csi")
+    r = subprocess.run([sys.executable, "examples/shaft_handover_csi.py", "--out", str(out)],
+                       capture_output=True, text=True, timeout=900)
+    return r, out
+
+
+def test_example_script_writes_outputs(nominal):
+    """The example exits 0 and writes trace, summary, plots and diagrams."""
+    r, out = nominal
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "SUCCESS" in r.stdout
+    for name in ("trace.jsonl", "summary.json", "forces.png", "timeline.png", "machines.mmd"):
+        assert (out / name).stat().st_size > 0, name
+    records = read_trace(out / "trace.jsonl")
+    agents = {rec.agent for rec in records if isinstance(rec, TransitionRecord)}
+    assert agents == {"giver", "receiver"}
+    t = [rec.t_s for rec in records
+         if isinstance(rec, SignalRecord) and rec.agent == "giver" and rec.name == "wrench_ee_N"]
+    assert len(t) > 100
+    assert max(b - a for a, b in zip(t, t[1:], strict=False)) <= 0.0101  # >= 100 Hz
 
 
 def test_nominal_handover_succeeds(nominal):
     """The CSI example hands the shaft over: received, released, nothing dropped."""
-    s = nominal
+    s = json.loads((nominal[1] / "summary.json").read_text())
     assert s["outcome"] == "success", s
     assert s["finals"] == {"giver": "done", "receiver": "done"}
     assert not s["object_dropped"]
     assert s["release_force_N"] < -3.0
     assert s["contact_time_s"] is not None
     assert max(s["peak_force_N"].values()) <= 25.0
+    for key in ("scenario", "seed", "duration_s", "phase_durations_s", "contact_time_s",
+                "wall_s", "rtf", "peak_rss_mb"):
+        assert s[key] is not None, key
+    assert s["peak_rss_mb"] <= 800
 
 
 def test_receiver_never_comes_giver_keeps_holding():
@@ -76,7 +103,7 @@ def test_receiver_never_comes_giver_keeps_holding():
     assert s["outcome"] == "marker_never_stable"
     assert not s["object_dropped"]
     last = s["shaft_contacts"][-1][1]
-    assert "giver/panda_leftfinger" in last and "giver/panda_rightfinger" in last
+    assert {"giver/panda_leftfinger", "giver/panda_rightfinger"} <= set(last)
 
 
 def test_marker_occluded():
