@@ -37,6 +37,12 @@ from fsm_handover.stats import wilson_interval
 
 PAPER_SUCCESS = {"0": 0.81, "30": 0.77, "60": 0.54, "90": 0.0, "random": 0.63}
 OBJECT_NAMES = ("bottle", "banana", "random")
+# the reach QP's joint window (lo, hi) [rad] (None: the URDF limit): shoulder pan towards the
+# presentation side, upper arm above the horizontal and elbow up, so the arm stays in one
+# posture family and never swings its upper arm down past the object; wrist 2 stays clear of
+# its singularity at 0 (wrist 1 and wrist 3 axes aligned), through which the hand would flip
+REACH_Q_WINDOW_RAD = ((-2.9, -0.2), (-3.0, 0.0), (0.2, 2.9), (None, None), (None, -0.3),
+                      (None, None))
 
 
 # ---------------------------------------------------------------------------- schema
@@ -96,7 +102,7 @@ class H2RControlCfg:
     margin_m: float = spec(0.03, lo=0.0, hi=0.2, doc="kept from the human hand")
     compliant_scale: float = spec(0.25, lo=0.01, hi=1.0)
     q_home_rad: tuple[float, float, float, float, float, float] = (
-        -1.512, -0.931, 2.139, 0.362, -1.571, 1.512,
+        -1.57, -2.5, 2.2, -1.2, -1.57, -1.57,
     )
     reach_controller: Literal["qp", "policy"] = "qp"
     policy_path: str = ""
@@ -109,8 +115,8 @@ class H2RStatesCfg:
     still_speed_mps: float = spec(0.03, lo=0.001, hi=1.0)
     still_hold_s: float = spec(0.3, lo=0.0, hi=5.0)
     lost_after_s: float = spec(0.6, lo=0.05, hi=10.0)
-    pre_grasp_m: float = spec(0.07, lo=0.0, hi=0.3)
-    approach_speed_mps: float = spec(0.08, lo=0.005, hi=0.5)
+    pre_grasp_m: float = spec(0.05, lo=0.0, hi=0.3)
+    approach_speed_mps: float = spec(0.15, lo=0.005, hi=0.5)
     reach_timeout_s: float = spec(8.0, lo=0.5, hi=60.0)
     lift_m: float = spec(0.04, lo=0.0, hi=0.2)
     load_fraction: float = spec(0.7, lo=0.05, hi=2.0)
@@ -265,7 +271,7 @@ def build_receiver(sc: HumanToRobotScenario, cell, seed: int):
         cell.robot, str(cell.assets.robot_urdf), _detector(sc, cell, seed), lambda: cell.t_s,
         dt_s=sc.backend_dt_s, ik_every=sc.control.ik_every, q_home_rad=sc.control.q_home_rad,
         gains=ArmGains(compliant_scale=sc.control.compliant_scale),
-        reach_qp_kwargs={"margin_m": sc.control.margin_m},
+        reach_qp_kwargs={"margin_m": sc.control.margin_m, "q_window_rad": REACH_Q_WINDOW_RAD},
         hand_force_limit_Nm=sc.control.hand_force_limit_Nm,
     )
     st = sc.states

@@ -33,12 +33,62 @@ def approach_direction(p_base_grasp_m: np.ndarray, u_base_axis: np.ndarray) -> n
     return n / np.linalg.norm(n)
 
 
-def grasp_goal(est: ObjectEstimate, press_m: float = 0.004) -> ReachGoal:
-    """The reach goal of an estimate: grip point on the near surface, thumb on the axis."""
+def front_approach(p_base_grasp_m: np.ndarray, u_base_axis: np.ndarray,
+                   weights: tuple[float, ...] = (1.0, 1.0, 0.3, 2.0, 0.0),
+                   n_angles: int = 72) -> tuple[np.ndarray, np.ndarray]:
+    """``(n, u)`` of the front grasp: the palm normal ``n`` and the thumb ``u`` (the object's
+    axis, either sign). Over the hand's roll about the axis and the two thumb signs it
+    maximises ``a n.r - b f_z + c f.r + d s`` with ``r`` the horizontal direction from the
+    robot's base axis to the grasp point, ``f = n x u`` the fingers and ``s = +1`` when the
+    thumb points away from the human's hand (the estimate's axis sign), ``-1`` otherwise.
+
+    The palm faces the object from the robot's side (``a``), the wrist is above the hand
+    (``b``) and not between the hand and the robot's base axis, where the UR3 cannot put its
+    wrist at these short distances (``c < 0``); the thumb points away from the human unless
+    that puts the wrist below the object. An upright object is taken from the front with
+    the fingers around it, a lying one from the front with the fingers hanging down."""
+    u0 = np.asarray(u_base_axis, dtype=float)
+    p = np.asarray(p_base_grasp_m, dtype=float)
+    r = np.array([p[0], p[1], 0.0])
+    r = r / max(np.linalg.norm(r), 1e-9)
+    a, b, c, d, e = weights
+    t = np.cross([0.0, 0.0, 1.0], r)
+    best = None
+    for sgn in (1.0, -1.0):
+        u = sgn * u0
+        e1 = np.cross(u, [0.0, 0.0, 1.0]) if abs(u[2]) < 0.9 else np.cross(u, [1.0, 0.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(u, e1)
+        ang = np.linspace(0.0, 2 * np.pi, int(n_angles), endpoint=False)
+        N = np.cos(ang)[:, None] * e1 + np.sin(ang)[:, None] * e2
+        F = np.cross(N, u)
+        score = a * (N @ r) - b * F[:, 2] + c * (F @ r) + d * sgn - e * (F @ t) ** 2
+        k = int(np.argmax(score))
+        if best is None or score[k] > best[0]:
+            best = (float(score[k]), N[k] / np.linalg.norm(N[k]), u)
+    return best[1], best[2]
+
+
+def grasp_goal(est: ObjectEstimate, press_m: float = 0.004, mode: str = "side",
+               obj_extent_m: tuple[float, float] | None = None, shift_m: float = 0.0
+               ) -> ReachGoal:
+    """The reach goal of an estimate: grip point on the near surface, thumb on the axis
+    (``mode``: ``side``, :func:`approach_direction`, or ``front``, :func:`front_approach`);
+    ``obj_extent_m``: (towards the top, towards the hand) extent of the object's axis from
+    the grasp point [m], a capsule the arm links keep off (``None``: none); ``shift_m``: the
+    grasp point moved this far [m] along the axis away from the human's hand."""
     u = np.asarray(est.u_base_axis, dtype=float)
-    n = approach_direction(est.p_base_grasp_m, u)
-    p = np.asarray(est.p_base_grasp_m, dtype=float) - n * (est.radius_m - press_m)
-    return ReachGoal(p, u, n, est.p_base_hand_m)
+    g0 = np.asarray(est.p_base_grasp_m, dtype=float) + shift_m * u
+    if mode == "front":
+        n, u = front_approach(g0, u)
+    else:
+        n = approach_direction(g0, u)
+    p = g0 - n * (est.radius_m - press_m)
+    seg = None
+    if obj_extent_m is not None:
+        g, ua = np.asarray(est.p_base_grasp_m, dtype=float), np.asarray(est.u_base_axis, float)
+        seg = np.array([g + obj_extent_m[0] * ua, g - obj_extent_m[1] * ua])
+    return ReachGoal(p, u, n, est.p_base_hand_m, seg, float(est.radius_m))
 
 
 def pre_grasp_point(goal: ReachGoal, pre_m: float) -> np.ndarray:

@@ -6,20 +6,23 @@ from fsm_handover.states.h2r._base import H2RContext, H2RState
 
 
 class Grasp(H2RState):
-    """Outcomes: ``grasped`` (the hand settled with the palm and at least ``min_fingers``
-    fingers touching; ``t_grasped_s`` on the blackboard), ``miss`` (settled without it),
-    ``wrong_contact`` (an arm link touches), ``timeout``."""
+    """Outcomes: ``grasped`` (the palm and at least ``min_fingers`` fingers touching, with the
+    hand settled or such a grip kept for ``grip_hold_s``; ``t_grasped_s`` on the blackboard),
+    ``miss`` (settled without it), ``wrong_contact`` (an arm link touches), ``timeout``."""
 
     outcomes = ("grasped", "miss", "wrong_contact")
     failures = ("miss", "wrong_contact")
 
     def __init__(self, name: str = "grasp", *, min_fingers: int = 2, min_close_s: float = 0.25,
-                 timeout_s: float = 2.0) -> None:
+                 grip_hold_s: float = 0.2, timeout_s: float = 2.0) -> None:
         super().__init__(name, timeout_s=timeout_s)
+        self.grip_hold_s = float(grip_hold_s)
+        self._grip_since: float | None = None
         self.min_fingers = int(min_fingers)
         self.min_close_s = float(min_close_s)
 
     def on_enter(self, ctx: H2RContext) -> None:
+        self._grip_since = None
         ctx.io.hold()
         ctx.io.close_hand()
 
@@ -29,9 +32,17 @@ class Grasp(H2RState):
         if tac.arm:
             ctx.blackboard["wrong_links"] = tac.links
             return "wrong_contact"
-        if ctx.t_s - self.t_entered_s < self.min_close_s or not io.hand_status().settled:
+        gripping = tac.fingers >= self.min_fingers and (tac.palm or tac.fingers >= 3)
+        if not gripping:
+            self._grip_since = None
+        elif self._grip_since is None:
+            self._grip_since = ctx.t_s
+        if ctx.t_s - self.t_entered_s < self.min_close_s:
             return None
-        if tac.fingers >= self.min_fingers and (tac.palm or tac.fingers >= 3):
+        held = gripping and ctx.t_s - self._grip_since >= self.grip_hold_s
+        if not (held or io.hand_status().settled):
+            return None
+        if gripping:
             ctx.blackboard["t_grasped_s"] = ctx.t_s
             return "grasped"
         return "miss"

@@ -1,11 +1,15 @@
 """Reach: QP CLIK of the grip point to the grasp point (thumb on the object's axis, a margin
-to the human's hand) in three legs: to a point beside the object and back along the fingers
-(``entry``; the fingertips stay short of the object while the hand turns), along the
-fingers to the pre-grasp point (``pre``), then slowly in along the palm normal until the grip
-pad touches (``approach``).
+to the human's hand, the arm links kept off the object) in three legs: to an entry point
+``pre_m + entry_back_m`` back along the approach direction (``entry``; the whole hand keeps
+off the object while it turns), to the pre-grasp point ``pre_m`` back (``pre``), then in a
+straight line along the palm normal at ``approach_speed_mps`` until the palm touches
+(``approach``).
 
-The goal is frozen from the estimate that ended Track (the human holds still). A trained
-policy can replace the QP: see :mod:`fsm_handover.rl` (``PolicyReach``).
+The goal is frozen from the estimate that ended Track (the human holds still); by default
+(``approach="front"``) the palm faces the object from the robot's side, with the hand's roll
+about the axis chosen by :func:`~.geometry.front_approach`, and the grasp point is moved
+``shift_m`` along the axis away from the human's hand. A trained policy can replace the QP:
+see :mod:`fsm_handover.rl` (``PolicyReach``).
 """
 
 from __future__ import annotations
@@ -23,19 +27,33 @@ class Reach(H2RState):
 
     ``pre_m``: pre-grasp distance [m]; ``approach_speed_mps``: speed of the last part [m/s];
     ``press_m``: how far the goal lies inside the surface [m]; ``max_reach_m``,
-    ``min_reach_m``: workspace test from the shoulder [m]; ``stall_s``: no-progress window.
+    ``min_reach_m``: workspace test from the shoulder [m]; ``stall_s``: no-progress window;
+    ``approach``: ``front`` or ``side`` (see :func:`~.geometry.grasp_goal`); ``obj_extent_m``:
+    the object's capsule along its axis from the grasp point (top, bottom) [m] that the arm
+    keeps off (``None``: not used); ``entry_tol_m`` / ``pre_tol_m``: how close the via points
+    must be reached [m]; ``entry_fingers``: how much of the entry offset lies along the
+    fingers (0: all along the approach direction); ``shift_m``: grasp point shift [m].
     """
 
     outcomes = ("reached", "unreachable", "wrong_contact")
     failures = ("unreachable", "wrong_contact")
 
-    def __init__(self, name: str = "reach", *, pre_m: float = 0.07, entry_back_m: float = 0.14,
-                 approach_speed_mps: float = 0.08, press_m: float = 0.004,
+    def __init__(self, name: str = "reach", *, pre_m: float = 0.05, entry_back_m: float = 0.06,
+                 approach_speed_mps: float = 0.15, press_m: float = 0.004,
                  min_reach_m: float = 0.12, max_reach_m: float = 0.62, stall_s: float = 1.5,
-                 touch_tol_m: float = 0.015, timeout_s: float = 8.0) -> None:
+                 touch_tol_m: float = 0.015, timeout_s: float = 8.0,
+                 approach: str = "front",
+                 obj_extent_m: tuple[float, float] | None = (0.12, 0.18),
+                 entry_tol_m: float = 0.03, pre_tol_m: float = 0.012,
+                 entry_fingers: float = 0.0, shift_m: float = 0.03) -> None:
         super().__init__(name, timeout_s=timeout_s)
         self.pre_m, self.approach_speed_mps, self.press_m = pre_m, approach_speed_mps, press_m
         self.entry_back_m = entry_back_m
+        self.approach = approach
+        self.obj_extent_m = obj_extent_m
+        self.entry_tol_m, self.pre_tol_m = float(entry_tol_m), float(pre_tol_m)
+        self.entry_fingers = float(entry_fingers)
+        self.shift_m = float(shift_m)
         self.min_reach_m, self.max_reach_m = min_reach_m, max_reach_m
         self.stall_s, self.touch_tol_m = stall_s, touch_tol_m
         self._phase = "pre"
@@ -46,7 +64,8 @@ class Reach(H2RState):
     def on_enter(self, ctx: H2RContext) -> None:
         est = ctx.blackboard.get("estimate") or ctx.io.latest
         ctx.io.perception_on(False)
-        self._goal = None if est is None else grasp_goal(est, self.press_m)
+        self._goal = None if est is None else grasp_goal(
+            est, self.press_m, self.approach, self.obj_extent_m, self.shift_m)
         self._phase = "entry"
         self._best, self._best_t = float("inf"), ctx.t_s
         if self._goal is not None:
@@ -59,7 +78,9 @@ class Reach(H2RState):
     def _entry_point(self):
         g = self._goal
         fingers = np.cross(g.n_base_approach, g.u_base_axis)
-        return pre_grasp_point(g, self.pre_m) - self.entry_back_m * fingers
+        c = self.entry_fingers
+        d = c * fingers + np.sqrt(max(1.0 - c * c, 0.0)) * g.n_base_approach
+        return pre_grasp_point(g, self.pre_m) - self.entry_back_m * d
 
     def step(self, ctx: H2RContext) -> str | None:
         io = ctx.io
@@ -81,18 +102,18 @@ class Reach(H2RState):
             return "unreachable"
         aligned = st.axis_err_rad < 0.08 and st.approach_err_rad < 0.12
         if self._phase == "entry":
-            if st.pos_err_m < 0.02 and aligned:
+            if st.pos_err_m < self.entry_tol_m and aligned:
                 self._phase = "pre"
                 self._best, self._best_t = float("inf"), ctx.t_s
                 io.reach(self._goal, pre_grasp_point(self._goal, self.pre_m))
             return None
         if self._phase == "pre":
-            if st.pos_err_m < 0.01 and aligned:
+            if st.pos_err_m < self.pre_tol_m and aligned:
                 self._phase = "approach"
                 self._best, self._best_t = float("inf"), ctx.t_s
                 io.reach(self._goal, speed_mps=self.approach_speed_mps)
             return None
-        if st.done or (tac.grip and st.pos_err_m < self.touch_tol_m):
+        if st.done or ((tac.grip or tac.palm) and st.pos_err_m < self.touch_tol_m):
             ctx.blackboard["reach_touch"] = bool(tac.grip)
             return "reached"
         return None

@@ -54,6 +54,19 @@ DEFAULT_AVOID_POINTS: dict[str, float] = {
     "palm_back_centre": 0.03,
 }
 
+# points of the arm kept off the object: (frame a, frame b, fraction from a to b) -> radius
+# [m]; a point between two frames of the same link moves rigidly with it (its Jacobian is
+# the same affine combination of theirs)
+DEFAULT_ARM_POINTS: dict[tuple[str, str, float], float] = {
+    ("upper_arm_link", "forearm_link", 0.5): 0.05,
+    ("upper_arm_link", "forearm_link", 1.0): 0.05,
+    ("forearm_link", "wrist_1_link", 0.25): 0.04,
+    ("forearm_link", "wrist_1_link", 0.5): 0.04,
+    ("forearm_link", "wrist_1_link", 0.75): 0.04,
+    ("wrist_1_link", "wrist_1_link", 0.0): 0.045,
+    ("wrist_2_link", "wrist_2_link", 0.0): 0.045,
+}
+
 
 @dataclass(frozen=True)
 class ReachGoal:
@@ -62,13 +75,17 @@ class ReachGoal:
     ``p_base_grip_m``: goal of the grip point [m] (3,); ``u_base_axis``: the object's long
     axis (unit, (3,)) that the grip y axis must follow; ``n_base_approach``: approach
     direction (unit, (3,), perpendicular to the axis), the palm normal at the goal;
-    ``p_base_human_m``: points of the perceived human hand [m] (k, 3) (may be empty).
+    ``p_base_human_m``: points of the perceived human hand [m] (k, 3) (may be empty);
+    ``p_base_obj_seg_m``: the object's axis segment [m] (2, 3) or ``None``, with
+    ``obj_radius_m`` [m]: a capsule the arm links (not the hand) are kept off.
     """
 
     p_base_grip_m: np.ndarray
     u_base_axis: np.ndarray
     n_base_approach: np.ndarray
     p_base_human_m: np.ndarray
+    p_base_obj_seg_m: np.ndarray | None = None
+    obj_radius_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("p_base_grip_m", "u_base_axis", "n_base_approach"):
@@ -87,6 +104,10 @@ class ReachGoal:
         h = np.array(self.p_base_human_m, dtype=float).reshape(-1, 3)
         h.flags.writeable = False
         object.__setattr__(self, "p_base_human_m", h)
+        if self.p_base_obj_seg_m is not None:
+            seg = np.array(self.p_base_obj_seg_m, dtype=float).reshape(2, 3)
+            seg.flags.writeable = False
+            object.__setattr__(self, "p_base_obj_seg_m", seg)
         n, u = self.n_base_approach, self.u_base_axis
         R = np.column_stack([n, u, np.cross(n, u)])
         R.flags.writeable = False
@@ -130,6 +151,10 @@ class ReachQP:
         damping: ``lam`` [unitless]; posture_weight / posture_gain / q_posture: posture task.
         velocity_scale: fraction of the URDF velocity limits used.
         margin_m: kept distance between the hand's avoidance spheres and the human [m].
+        arm_points / obj_margin_m: spheres on the arm links kept ``obj_margin_m`` [m] off the
+            object's capsule (and ``margin_m`` off the human's hand).
+        q_window_rad: per joint ``(lo, hi)`` [rad] (``None`` = the URDF limit) narrowing the
+            joint range (keeps the arm in one posture family, e.g. elbow up).
         damper_gain_per_s: ``k_d`` [1/s]; activation_m: constraints only within this
             distance [m]; avoid_points: frame -> sphere radius [m].
         solver: a qpsolvers solver name.
@@ -155,6 +180,9 @@ class ReachQP:
         damper_gain_per_s: float = 5.0,
         activation_m: float = 0.12,
         avoid_points: dict[str, float] | None = None,
+        arm_points: dict[tuple[str, str, float], float] | None = None,
+        obj_margin_m: float = 0.015,
+        q_window_rad: tuple | None = None,
         solver: str = "daqp",
     ) -> None:
         if solver not in qpsolvers.available_solvers:
@@ -176,6 +204,11 @@ class ReachQP:
         self._q_post = np.zeros(n) if q_posture is None else np.array(q_posture, dtype=float)
         self._dq_max = float(velocity_scale) * np.minimum(model.dq_max_radps, 3.0)
         self._q_lo, self._q_hi = model.q_min_rad + 0.02, model.q_max_rad - 0.02
+        if q_window_rad is not None:  # a narrower joint window (lo, hi) per joint: a posture
+            lo, hi = (np.array([np.nan if v is None else v for v in w], dtype=float)
+                      for w in zip(*q_window_rad, strict=True))
+            self._q_lo = np.where(np.isnan(lo), self._q_lo, np.maximum(self._q_lo, lo))
+            self._q_hi = np.where(np.isnan(hi), self._q_hi, np.minimum(self._q_hi, hi))
         self.margin_m = float(margin_m)
         self.k_d = float(damper_gain_per_s)
         self.activation_m = float(activation_m)
@@ -190,6 +223,15 @@ class ReachQP:
         self._avoid = [(self._pm.getFrameId(k), float(r)) for k, r in pts.items()]
         self._avoid_ids = [f for f, _ in self._avoid]
         self._avoid_r = np.array([r for _, r in self._avoid])
+        arm = DEFAULT_ARM_POINTS if arm_points is None else arm_points
+        for a, b, _ in arm:
+            for name in (a, b):
+                if not self._pm.existFrame(name):
+                    raise ConfigError(f"arm point frame '{name}' not in the model",
+                                      key="arm_points")
+        self._arm = [(self._pm.getFrameId(a), self._pm.getFrameId(b), float(f), float(r))
+                     for (a, b, f), r in arm.items()]
+        self.obj_margin_m = float(obj_margin_m)
         self._I3 = np.eye(3)
         self._fid = self._pm.getFrameId(model.ee_frame)
         self.solver = solver
@@ -242,7 +284,8 @@ class ReachQP:
 
     def step(self, q: np.ndarray, goal: ReachGoal,
              p_goal_m: np.ndarray | None = None) -> ReachOutput:
-        """One QP from joint positions ``q`` [rad] (6,); ``p_goal_m`` overrides the goal point.
+        """One QP from joint positions ``q`` [rad] (6,); ``p_goal_m`` overrides the goal point
+        (an intermediate point: then the hand's avoidance spheres keep off the object too).
 
         Raises :class:`SolverError` (with the problem) when the solver fails.
         """
@@ -289,6 +332,56 @@ class ReachQP:
                 Ji = pin.getFrameJacobian(pm, d, self._avoid_ids[i], _LWA)[:3]
                 G_rows.append(-(nvec @ Ji))
                 h_rows.append(max(self.k_d * (float(di[i]) - self.margin_m), 0.0))
+        seg = goal.p_base_obj_seg_m
+        if (seg is not None or H.shape[0]) and self._arm:
+            if seg is not None:
+                a0, ab = seg[0], seg[1] - seg[0]
+                L2 = float(ab @ ab)
+            cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+            def frame(fid: int) -> tuple[np.ndarray, np.ndarray]:
+                if fid not in cache:
+                    cache[fid] = (pin.updateFramePlacement(pm, d, fid).translation.copy(),
+                                  pin.getFrameJacobian(pm, d, fid, _LWA)[:3])
+                return cache[fid]
+
+            for fa, fb, f, r in self._arm:
+                pa, Ja = frame(fa)
+                pb, Jb = frame(fb)
+                pt = (1 - f) * pa + f * pb
+                Ji = (1 - f) * Ja + f * Jb
+                if seg is not None:  # the object's capsule
+                    s_ = 0.0 if L2 < 1e-12 else min(max(float((pt - a0) @ ab) / L2, 0.0), 1.0)
+                    diff = pt - (a0 + s_ * ab)
+                    dist = float(np.sqrt(diff @ diff))
+                    di = dist - r - goal.obj_radius_m
+                    if di < self.activation_m and dist > 1e-9:
+                        G_rows.append(-((diff / dist) @ Ji))
+                        h_rows.append(max(self.k_d * (di - self.obj_margin_m), 0.0))
+                if H.shape[0]:  # the human's hand
+                    dh = pt[None, :] - H
+                    dd = np.sqrt((dh * dh).sum(axis=1))
+                    j = int(dd.argmin())
+                    di = float(dd[j]) - r
+                    clearance = min(clearance, di)
+                    if di < self.activation_m and dd[j] > 1e-9:
+                        G_rows.append(-((dh[j] / dd[j]) @ Ji))
+                        h_rows.append(max(self.k_d * (di - self.margin_m), 0.0))
+        if seg is not None and p_goal_m is not None:  # an intermediate point: the whole
+            a0, ab = seg[0], seg[1] - seg[0]  # hand keeps off the object too
+            L2 = float(ab @ ab)
+            for j, fid in enumerate(self._avoid_ids):
+                if fid == self._fid:
+                    continue
+                pt = pin.updateFramePlacement(pm, d, fid).translation
+                s_ = 0.0 if L2 < 1e-12 else min(max(float((pt - a0) @ ab) / L2, 0.0), 1.0)
+                diff = pt - (a0 + s_ * ab)
+                dist = float(np.sqrt(diff @ diff))
+                di = dist - self._avoid_r[j] - goal.obj_radius_m
+                if di < self.activation_m and dist > 1e-9:
+                    Ji = pin.getFrameJacobian(pm, d, fid, _LWA)[:3]
+                    G_rows.append(-((diff / dist) @ Ji))
+                    h_rows.append(max(self.k_d * (di - self.obj_margin_m), 0.0))
         G = np.array(G_rows) if G_rows else None
         h = np.array(h_rows) if h_rows else None
         dq, detail = self._solve(P, c, G, h, lb, ub)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from fsm_handover.states.h2r._base import H2RContext, H2RState
 from fsm_handover.states.h2r.tracker import StillnessMonitor
 
@@ -10,22 +12,30 @@ class Track(H2RState):
     """Outcomes: ``still`` (the tracked grasp point is nearly still for ``hold_s``),
     ``lost_track`` (no estimate for ``lost_after_s``), ``timeout``.
 
-    ``speed_mps`` [m/s], ``hold_s`` [s]: the stillness test; the estimate at the end goes to
-    the blackboard as ``estimate``.
+    ``speed_mps`` [m/s], ``hold_s`` [s]: the stillness test, once the object has been seen
+    moving faster than ``moved_mps`` [m/s] (brought in by the human), or after it has been
+    still for ``still_long_s`` [s] without moving; the estimate at the end goes to the
+    blackboard as ``estimate``.
     """
 
     outcomes = ("still", "lost_track")
     failures = ("lost_track",)
 
     def __init__(self, name: str = "track", *, speed_mps: float = 0.03, hold_s: float = 0.3,
-                 lost_after_s: float = 0.6, timeout_s: float = 10.0) -> None:
+                 lost_after_s: float = 0.6, moved_mps: float = 0.1, still_long_s: float = 1.5,
+                 timeout_s: float = 10.0) -> None:
         super().__init__(name, timeout_s=timeout_s)
         self.monitor = StillnessMonitor(speed_mps, hold_s)
+        self.long_monitor = StillnessMonitor(speed_mps, still_long_s)
+        self.moved_mps = float(moved_mps)
+        self._moved = False
         self.lost_after_s = float(lost_after_s)
         self._last_t: float | None = None
 
     def on_enter(self, ctx: H2RContext) -> None:
         self.monitor.reset()
+        self.long_monitor.reset()
+        self._moved = False
         self._last_t = None
         ctx.io.perception_on(True)
 
@@ -38,7 +48,12 @@ class Track(H2RState):
         if est is None or est.t_s == self._last_t:
             return None
         self._last_t = est.t_s
-        if self.monitor.update(est.t_s, est.p_base_grasp_m):
+        still = self.monitor.update(est.t_s, est.p_base_grasp_m)
+        still_long = self.long_monitor.update(est.t_s, est.p_base_grasp_m)
+        v = self.monitor.filtered_speed_mps
+        if np.isfinite(v) and v > self.moved_mps:
+            self._moved = True
+        if (still and self._moved) or still_long:
             ctx.blackboard["estimate"] = est
             return "still"
         return None

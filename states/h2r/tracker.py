@@ -281,19 +281,22 @@ class ObjectTracker:
 
 
 class StillnessMonitor:
-    """Says when a tracked point is nearly still: its low-passed speed stays below
-    ``speed_mps`` [m/s] for ``hold_s`` [s] (simulation time; filter time constant ``tau_s``)."""
+    """Says when a tracked point is nearly still: its speed, measured over the last
+    ``window_s`` [s] of samples (a long baseline, so that a few millimetres of estimate noise
+    per frame do not read as motion), stays below ``speed_mps`` [m/s] for ``hold_s`` [s]
+    (simulation time)."""
 
-    def __init__(self, speed_mps: float = 0.03, hold_s: float = 0.3, tau_s: float = 0.15) -> None:
-        if speed_mps <= 0 or hold_s < 0 or tau_s <= 0:
-            raise FsmHandoverError("speed_mps and tau_s must be > 0 and hold_s >= 0")
-        self.speed_mps, self.hold_s, self.tau_s = float(speed_mps), float(hold_s), float(tau_s)
+    def __init__(self, speed_mps: float = 0.03, hold_s: float = 0.3,
+                 window_s: float = 0.3) -> None:
+        if speed_mps <= 0 or hold_s < 0 or window_s <= 0:
+            raise FsmHandoverError("speed_mps and window_s must be > 0 and hold_s >= 0")
+        self.speed_mps, self.hold_s, self.window_s = float(speed_mps), float(hold_s), float(
+            window_s)
         self.reset()
 
     def reset(self) -> None:
         """Forget the history."""
-        self._p: np.ndarray | None = None
-        self._t: float | None = None
+        self._hist: list[tuple[float, np.ndarray]] = []
         self._v = float("inf")
         self._still_since: float | None = None
 
@@ -308,18 +311,21 @@ class StillnessMonitor:
 
     @property
     def filtered_speed_mps(self) -> float:
-        """The current low-passed speed [m/s] (``inf`` before two samples)."""
+        """The current speed over the window [m/s] (``inf`` before two samples)."""
         return self._v
 
     def update(self, t_s: float, p_m: np.ndarray) -> bool:
         """Feed a position sample [m] at ``t_s`` [s]; True once still for ``hold_s``."""
         p = np.asarray(p_m, dtype=float)
-        if self._p is not None and self._t is not None and t_s > self._t:
-            dt = t_s - self._t
-            v = float(np.linalg.norm(p - self._p)) / dt
-            a = min(1.0, dt / self.tau_s)
-            self._v = v if not np.isfinite(self._v) else self._v + a * (v - self._v)
-        self._p, self._t = p, float(t_s)
+        t_s = float(t_s)
+        if self._hist and t_s <= self._hist[-1][0]:
+            return self._still_since is not None and t_s - self._still_since >= self.hold_s
+        self._hist.append((t_s, p))
+        while len(self._hist) > 2 and t_s - self._hist[1][0] >= self.window_s - 1e-9:
+            self._hist.pop(0)
+        if len(self._hist) >= 2:
+            t0, p0 = self._hist[0]
+            self._v = float(np.linalg.norm(p - p0)) / (t_s - t0)
         if self._v < self._speed:
             if self._still_since is None:
                 self._still_since = float(t_s)

@@ -1,0 +1,236 @@
+"""One test per transition of the receiver machine, driven by a scripted robot double."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from fsm_handover.sim_backends.h2r_cell import TactileReading
+from fsm_handover.states.h2r._base import H2RContext
+from fsm_handover.states.h2r.agent import HandStatus, ReachStatus
+from fsm_handover.states.h2r.machine import TRANSITIONS, build_receiver_machine
+from fsm_handover.states.h2r.tracker import ObjectEstimate
+
+NONE = TactileReading(0.0, (), False, False, False, False, 0)
+GRIP = replace(NONE, links=("grip_pad", "palm_link"), grip=True, palm=True)
+HELD = replace(GRIP, fingers=3)
+ARM = replace(NONE, links=("forearm_link",), arm=True)
+FINGER = replace(NONE, links=("link_3.0",), hand_other=True, fingers=1)
+
+
+def estimate(t_s: float, p=(0.0, -0.35, 0.1)) -> ObjectEstimate:
+    return ObjectEstimate(t_s, "bottle", np.array(p), np.array([0.0, 0.0, 1.0]),
+                          np.array(p) + [0, 0, 0.03], 0.032, np.zeros((0, 3)), 100)
+
+
+class ScriptedIO:
+    """A robot double whose senses are set by the test (nothing moves by itself)."""
+
+    def __init__(self) -> None:
+        self.latest = None
+        self.last_seen_s = None
+        self.class_mass_kg = 0.3
+        self.status = ReachStatus("reach", 0.1, 0.5, 1.0, False, False, 0.5)
+        self.hand = HandStatus(False, False, 1.0)
+        self.touch = NONE
+        self.load = 0.0
+        self.calls: list[str] = []
+
+    def perception_on(self, on):
+        self.calls.append(f"perception_{on}")
+
+    def reach(self, goal, p_goal_m=None, speed_mps=None):
+        self.calls.append("reach")
+
+    def reach_status(self):
+        return self.status
+
+    def grip_pose(self):
+        return np.eye(4)
+
+    def hold(self):
+        self.calls.append("hold")
+
+    def lift(self, dz_m, speed_mps):
+        self.calls.append("lift")
+
+    def move_linear(self, dp, speed_mps):
+        self.calls.append("move_linear")
+
+    def zero_load(self):
+        self.calls.append("zero_load")
+
+    def retract(self, duration_s):
+        self.calls.append("retract")
+
+    def open_hand(self):
+        self.calls.append("open")
+
+    def close_hand(self):
+        self.calls.append("close")
+
+    def hand_status(self):
+        return self.hand
+
+    def tactile(self):
+        return self.touch
+
+    def load_N(self):
+        return self.load
+
+    def set_compliant(self, on):
+        self.calls.append(f"compliant_{on}")
+
+
+def run_state(name: str, setup, steps: int = 400, dt: float = 0.01):
+    """Enter ``name`` of a fresh machine, apply ``setup(io, ctx, t)`` each tick, return the
+    first transition leaving that state."""
+    m = build_receiver_machine()
+    io = ScriptedIO()
+    ctx = H2RContext(io=io)
+    records = []
+    m.add_listener(records.append)
+    m.start(ctx)
+    ctx.blackboard["estimate"] = estimate(0.0)
+    if name != "detect":
+        m.states["detect"].on_exit(ctx, "x")
+        m._enter(ctx, name)
+    for k in range(steps):
+        ctx.t_s = k * dt
+        setup(io, ctx, ctx.t_s)
+        m.tick(ctx)
+        out = [r for r in records if r.source == name]
+        if out:
+            return out[0], io, ctx
+    raise AssertionError(f"state {name} did not leave within {steps} ticks")
+
+
+def _goal_ctx(io, ctx, t):
+    if "estimate" not in ctx.blackboard:
+        ctx.blackboard["estimate"] = estimate(t)
+
+
+def _reached(io, ctx, t):
+    _goal_ctx(io, ctx, t)
+    io.status = ReachStatus("reach", 0.002, 0.01, 1.0, True, False, 0.01)
+    io.touch = GRIP
+
+
+def _stall(io, ctx, t):
+    _goal_ctx(io, ctx, t)
+    io.status = ReachStatus("reach", 0.2, 1.0, 1.0, False, False, 1.0)
+
+
+def _wrong(io, ctx, t):
+    _goal_ctx(io, ctx, t)
+    io.touch = FINGER
+
+
+def _slow(io, ctx, t):  # keeps improving, never arrives
+    _goal_ctx(io, ctx, t)
+    io.status = ReachStatus("reach", 1.0 - 0.1 * t, 0.5, 1.0, False, False, 0.5)
+
+
+def _detected(io, ctx, t):
+    if t > 0.05:
+        io.latest, io.last_seen_s = estimate(t), t
+
+
+def _still(io, ctx, t):  # brought in at 0.3 m/s, then held still from t = 0.3 s
+    io.latest, io.last_seen_s = estimate(t, (0.0, -0.35 - 0.3 * max(0.3 - t, 0.0), 0.1)), t
+
+
+def _lost(io, ctx, t):
+    io.latest, io.last_seen_s = estimate(0.0), 0.0
+
+
+def _moving(io, ctx, t):  # never still, never lost
+    io.latest, io.last_seen_s = estimate(t, (0.3 * t, -0.35, 0.1)), t
+
+
+def _grasped(io, ctx, t):
+    io.touch, io.hand = HELD, HandStatus(True, True, 0.0)
+
+
+def _miss(io, ctx, t):
+    io.touch, io.hand = NONE, HandStatus(True, True, 0.0)
+
+
+def _arm_touch(io, ctx, t):
+    io.touch = ARM
+
+
+def _closing(io, ctx, t):  # one finger touching, the hand never settles: no grip, no end
+    io.touch, io.hand = replace(GRIP, fingers=1), HandStatus(True, False, 1.0)
+
+
+def _released(io, ctx, t):
+    io.touch, io.load = HELD, 3.0
+    io.status = ReachStatus("lift", 0.0, 0.0, 1.0, True, False)
+
+
+def _dropped(io, ctx, t):
+    io.touch = NONE
+
+
+def _holding(io, ctx, t):  # the human never lets go
+    io.touch, io.load = HELD, 0.5
+    io.status = ReachStatus("lift", 0.0, 0.0, 1.0, True, False)
+
+
+def _done_motion(io, ctx, t):
+    io.touch = HELD
+    io.status = ReachStatus("lift", 0.0, 0.0, 1.0, True, False)
+
+
+def _busy(io, ctx, t):
+    io.touch = HELD
+    io.status = ReachStatus("lift", 0.0, 0.0, 1.0, False, False)
+
+
+def _retreat_done(io, ctx, t):
+    io.status = ReachStatus("lift", 0.0, 0.0, 1.0, True, False)
+
+
+def _retreat_busy(io, ctx, t):
+    io.status = ReachStatus("lift", 0.0, 0.0, 1.0, False, False)
+
+
+CASES = {
+    ("detect", "detected"): (_detected, 100),
+    ("detect", "timeout"): (lambda io, ctx, t: None, 1100),
+    ("track", "still"): (_still, 150),
+    ("track", "lost_track"): (_lost, 100),
+    ("track", "timeout"): (_moving, 1100),
+    ("reach", "reached"): (_reached, 100),
+    ("reach", "unreachable"): (_stall, 400),
+    ("reach", "wrong_contact"): (_wrong, 100),
+    ("reach", "timeout"): (_slow, 900),
+    ("grasp", "grasped"): (_grasped, 100),
+    ("grasp", "miss"): (_miss, 100),
+    ("grasp", "wrong_contact"): (_arm_touch, 100),
+    ("grasp", "timeout"): (_closing, 300),
+    ("take_load", "released"): (_released, 100),
+    ("take_load", "dropped"): (_dropped, 100),
+    ("take_load", "timeout"): (_holding, 600),
+    ("retract", "done"): (_done_motion, 100),
+    ("retract", "dropped"): (_dropped, 100),
+    ("retract", "timeout"): (_busy, 500),
+    ("safe_retreat", "done"): (_retreat_done, 100),
+    ("safe_retreat", "timeout"): (_retreat_busy, 400),
+    ("safe_hold", "done"): (lambda io, ctx, t: None, 100),
+}
+
+
+def test_every_transition_has_a_case():
+    """The cases below cover exactly the machine's transition table."""
+    assert set(CASES) == set(TRANSITIONS)
+
+
+@pytest.mark.parametrize("edge", sorted(CASES), ids=lambda e: f"{e[0]}-{e[1]}")
+def test_transition(edge):
+    """The scripted senses drive the state out by this edge, to the table's target."""
+    state, outcome = edge
+    setup, steps = CASES[edge]
+    rec, io, ctx = run_state(state, setup, steps)
+    assert (rec.outcome, rec.target) == (outcome, TRANSITIONS[edge])
