@@ -1,10 +1,250 @@
-"""Perception subcommands of the ``fsm-handover`` CLI (dataset, eval-detector, calibrate)."""
+"""Perception subcommands of the ``fsm-handover`` CLI (dataset, eval-detector, calibrate).
+
+- ``dataset --out DIR --images N --seed S [--augment]``: render a labelled shaft dataset
+  from the giver's wrist camera (Pascal VOC + YOLO labels, train/test split);
+- ``eval-detector DIR [--detector NAME] [--split test|train|all] [--json FILE]``: VOC
+  AP@0.5 per class, mAP and median time per image, printed like the paper's Table I;
+- ``calibrate SCENARIO [--out FILE]``: DLT calibration of the giver's camera on a rendered
+  3D target; prints the errors against the renderer's camera, writes the calibration YAML.
+
+Bad input raises :class:`~fsm_handover.errors.ConfigError` (exit 2 with the message).
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 from collections.abc import Callable
+from pathlib import Path
+
+from fsm_handover.errors import ConfigError
+
+EXIT_OK, EXIT_FAILED = 0, 1
 
 
-def add_parsers(sub: argparse._SubParsersAction, add_set: Callable[[argparse.ArgumentParser], None]) -> None:
+def _positive_int(text: str, flag: str) -> int:
+    try:
+        v = int(text)
+    except (TypeError, ValueError):
+        raise ConfigError(f"expected a positive integer, found {text!r}", key=flag) from None
+    if v < 1:
+        raise ConfigError(f"expected a positive integer, found {v}", key=flag)
+    return v
+
+
+def _cell_for(scenario_path: str | None, overrides: list[str]):
+    """The backend cell with the scenario's camera values (or the defaults)."""
+    from fsm_handover.perception.calibration_scene import cell_config_for_scenario
+    from fsm_handover.sim_backends.cell_config import CellConfig
+
+    if scenario_path is None:
+        if overrides:
+            raise ConfigError("--set needs --scenario FILE", key="--set")
+        return CellConfig()
+    from fsm_handover.config import load_scenario
+
+    return cell_config_for_scenario(load_scenario(scenario_path, overrides))
+
+
+# -------------------------------------------------------------------------------- dataset
+
+
+def cmd_dataset(args: argparse.Namespace) -> int:
+    """Render the dataset; prints a summary line."""
+    from fsm_handover.perception.dataset import SceneGenerator, generate_dataset
+    from fsm_handover.sim_backends.cell_config import ShaftPlacement
+    from fsm_handover.sim_backends.pybullet_backend import PybulletBackend
+
+    n = _positive_int(args.images, "--images")
+    try:
+        seed = int(args.seed)
+    except ValueError:
+        raise ConfigError(f"expected an integer, found {args.seed!r}", key="--seed") from None
+    if seed < 0:
+        raise ConfigError(f"expected a seed >= 0, found {seed}", key="--seed")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError("exists and is not a folder", file=str(out), key="--out")
+    if out.is_dir() and (out / "train.txt").exists() and not args.force:
+        raise ConfigError(
+            "already holds a dataset (train.txt); choose another folder or pass --force",
+            file=str(out),
+            key="--out",
+        )
+    cell = _cell_for(args.scenario, args.overrides)
+    from dataclasses import replace
+
+    cell = replace(cell, shaft_type="CSE", extra_shafts=(ShaftPlacement("CSI"),))
+    backend = PybulletBackend(cell)
+    try:
+        gen = SceneGenerator(backend)
+        summary = generate_dataset(
+            out, n, seed, augment_train=args.augment, progress=not args.quiet, generator=gen
+        )
+    finally:
+        backend.close()
+    counts = ", ".join(f"{k} {v}" for k, v in summary.box_counts.items())
+    print(
+        f"{out}: {summary.n_rendered} rendered images, {summary.n_train} train / "
+        f"{summary.n_test} test{' (train augmented x4)' if args.augment else ''}; boxes: {counts}"
+    )
+    return EXIT_OK
+
+
+# -------------------------------------------------------------------------------- eval
+
+
+def _detector_for(name: str, model: str | None, holder: dict):
+    from fsm_handover.perception.evaluation import make_detector
+
+    if name == "oracle":  # fed from the labels of the image being evaluated
+        return make_detector("oracle", project_fn=lambda: holder.get("truths", ()))
+    if name == "dnn":
+        if not model:
+            raise ConfigError("the dnn detector needs --model FILE.onnx", key="--model")
+        return make_detector("dnn", model_path=model)
+    if model:
+        raise ConfigError(f"--model is only for the dnn detector, not '{name}'", key="--model")
+    return make_detector(name)
+
+
+def cmd_eval_detector(args: argparse.Namespace) -> int:
+    """Evaluate a detector on a dataset split; prints the table, writes JSON."""
+    from fsm_handover.perception.dataset import ProgressBar, load_split
+    from fsm_handover.perception.evaluation import evaluate_detector, format_table
+
+    items = load_split(args.dir, args.split)
+    if not items:
+        raise ConfigError(f"the {args.split} split is empty", file=str(args.dir))
+    holder: dict = {}
+    detector = _detector_for(args.detector, args.model, holder)
+    bar = None if args.quiet else ProgressBar(len(items), "detecting")
+
+    def images():
+        for it in items:
+            holder["truths"] = it.truths
+            yield it.load_rgb(), it.truths
+
+    try:
+        ev = evaluate_detector(
+            detector, images(), on_image=(lambda i: bar.update()) if bar else None
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    print(format_table(ev, name=f"{args.detector} (ours)"))
+    data = {
+        **ev.to_json(),
+        "detector": args.detector,
+        "split": args.split,
+        "dataset": str(args.dir),
+    }
+    if args.json:
+        path = Path(args.json)
+        try:
+            path.write_text(json.dumps(data, indent=2) + "\n")
+        except OSError as exc:
+            raise ConfigError(f"cannot write: {exc}", file=str(path), key="--json") from None
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
+# -------------------------------------------------------------------------------- calibrate
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Calibrate the giver's camera; exit 1 if RMS > 0.5 px or focal error > 1 %."""
+    from fsm_handover.perception.calibration_scene import calibrate_giver_camera
+    from fsm_handover.perception.camera_calibration import save_calibration
+    from fsm_handover.perception.dlt_calibration import CalibrationError
+    from fsm_handover.sim_backends.pybullet_backend import PybulletBackend
+
+    cell = _cell_for(args.scenario, args.overrides)
+    out = Path(args.out)
+    if out.is_dir():
+        raise ConfigError("is a folder; expected a YAML file name", file=str(out), key="--out")
+    backend = PybulletBackend(cell)
+    try:
+        res = calibrate_giver_camera(backend)
+    except CalibrationError as exc:
+        print(f"fsm-handover calibrate: calibration failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    finally:
+        backend.close()
+    s = res.summary()
+    K, Kt = res.K, res.K_true
+    n_pts, n_markers = s["points"], s["markers"]
+    print(f"DLT calibration of the giver's wrist camera ({n_pts} corners of {n_markers} markers)")
+    print(f"  reprojection RMS    {res.rms_px:.3f} px")
+    print(
+        f"  focal length        fx {K[0, 0]:.2f} px, fy {K[1, 1]:.2f} px "
+        f"(renderer {Kt[0, 0]:.2f} px; error {s['focal_error_pct']:.3f} %)"
+    )
+    print(
+        f"  principal point     ({K[0, 2]:.2f}, {K[1, 2]:.2f}) px (renderer ({Kt[0, 2]:.2f}, "
+        f"{Kt[1, 2]:.2f}); error ({s['cx_error_px']:+.2f}, {s['cy_error_px']:+.2f}) px), "
+        f"skew {s['skew_px']:+.3f} px"
+    )
+    print(
+        f"  camera pose on hand error {s['position_error_mm']:.2f} mm, "
+        f"{s['rotation_error_deg']:.3f} deg"
+    )
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        save_calibration(out, res.calibration())
+    except OSError as exc:
+        raise ConfigError(f"cannot write: {exc}", file=str(out), key="--out") from None
+    print(f"wrote {out}")
+    ok = res.rms_px <= 0.5 and s["focal_error_pct"] <= 1.0
+    if not ok:
+        print(
+            "calibration outside the targets (RMS <= 0.5 px, focal error <= 1 %)", file=sys.stderr
+        )
+    return EXIT_OK if ok else EXIT_FAILED
+
+
+# -------------------------------------------------------------------------------- parsers
+
+
+def add_parsers(
+    sub: argparse._SubParsersAction, add_set: Callable[[argparse.ArgumentParser], None]
+) -> None:
     """Add the perception subcommands to the CLI's subparsers."""
+    p = sub.add_parser(
+        "dataset",
+        help="render a labelled shaft dataset (VOC + YOLO) from the giver's wrist camera",
+    )
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--images", required=True, help="number of rendered images")
+    p.add_argument("--seed", default="0", help="random seed (default 0)")
+    p.add_argument(
+        "--augment",
+        action="store_true",
+        help="add flipped, cropped and zoomed copies of the training images",
+    )
+    p.add_argument("--scenario", help="take the giver camera's values from this scenario")
+    p.add_argument("--force", action="store_true", help="write into a folder holding a dataset")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_set(p)
+    p.set_defaults(func=cmd_dataset)
+
+    p = sub.add_parser(
+        "eval-detector", help="VOC AP@0.5 per class, mAP and time per image on a dataset split"
+    )
+    p.add_argument("dir", help="dataset folder written by 'fsm-handover dataset'")
+    p.add_argument("--detector", default="color", help="detector plugin (default: color)")
+    p.add_argument("--model", help="model file for the dnn detector (.onnx)")
+    p.add_argument("--split", default="test", choices=("test", "train", "all"))
+    p.add_argument("--json", help="write the figures to this JSON file")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_eval_detector)
+
+    p = sub.add_parser(
+        "calibrate",
+        help="DLT-calibrate the giver's wrist camera on a rendered 3D target; write YAML",
+    )
+    p.add_argument("scenario", help="scenario YAML file (its giver camera values are used)")
+    p.add_argument("--out", default="calibration.yaml", help="calibration file to write")
+    add_set(p)
+    p.set_defaults(func=cmd_calibrate)

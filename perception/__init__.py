@@ -1,6 +1,7 @@
 """Perception plugins: detectors, grasp estimation, DLT calibration, ArUco tracking, mAP.
 
-Importing this package registers the detector plugins ``"dnn"`` and ``"oracle"``.
+Importing this package registers the detector plugins ``"color"`` (the default: HSV
+segmentation, no learned weights), ``"dnn"`` and ``"oracle"``.
 OpenCV and PyYAML are imported only when a function that needs them runs, so importing
 the package stays cheap.
 """
@@ -12,6 +13,14 @@ from .average_precision import (
     mean_average_precision,
     voc_ap,
 )
+from .calibration_scene import (
+    CalibrationResult,
+    add_calibration_target,
+    calibrate_giver_camera,
+    default_target,
+    detect_target_points_precise,
+    load_camera_model,
+)
 from .calibration_target import (
     CalibrationTarget,
     TargetPoints,
@@ -22,6 +31,20 @@ from .camera_calibration import (
     camera_pose_from_target,
     load_calibration,
     save_calibration,
+)
+from .color_detector import ColorDetector, ShaftFinding, ShaftHypothesis, shaft_ratios_from_specs
+from .dataset import (
+    LabeledImage,
+    SceneGenerator,
+    SceneOptions,
+    SceneSample,
+    augment,
+    generate_dataset,
+    load_split,
+    read_voc,
+    read_yolo,
+    voc_xml,
+    yolo_lines,
 )
 from .detection import (
     CLASSES,
@@ -40,11 +63,29 @@ from .dlt_calibration import (
     reprojection_errors,
 )
 from .dnn_detector import DnnDetector, LetterboxInfo, decode_yolo, letterbox
+from .evaluation import (
+    DetectorEvaluation,
+    GraspEvaluation,
+    GraspTrial,
+    MarkerEvaluation,
+    evaluate_detector,
+    evaluate_grasps,
+    evaluate_marker,
+    format_table,
+    make_detector,
+)
 from .grasp_estimator import (
     GraspEstimate,
     GraspEstimationError,
     GraspEstimator,
     ShaftImageEstimate,
+)
+from .grasp_pipeline import (
+    FindingGraspEstimator,
+    GiverGraspPipeline,
+    giver_grasp_estimator,
+    grasp_candidates,
+    grasp_ratios_from_specs,
 )
 from .marker_tracker import MarkerEstimate, MarkerTracker
 from .oracle_detector import OracleDetector
@@ -55,36 +96,71 @@ __all__ = [
     "SHAFT_CLASSES",
     "ApResult",
     "CalibrationError",
+    "CalibrationResult",
     "CalibrationTarget",
     "CameraCalibration",
+    "ColorDetector",
     "Detection",
     "Detector",
+    "DetectorEvaluation",
     "DltResult",
     "DnnDetector",
+    "FindingGraspEstimator",
+    "GiverGraspPipeline",
     "GraspEstimate",
     "GraspEstimationError",
     "GraspEstimator",
+    "GraspEvaluation",
+    "GraspTrial",
+    "LabeledImage",
     "LetterboxInfo",
     "MapResult",
     "MarkerEstimate",
+    "MarkerEvaluation",
     "MarkerTracker",
     "OracleDetector",
+    "SceneGenerator",
+    "SceneOptions",
+    "SceneSample",
+    "ShaftFinding",
+    "ShaftHypothesis",
     "ShaftImageEstimate",
     "StabilityMonitor",
     "TargetPoints",
+    "add_calibration_target",
+    "augment",
     "average_precision",
     "box_iou",
     "box_ious",
     "calibrate_dlt",
+    "calibrate_giver_camera",
     "camera_pose_from_target",
     "decode_yolo",
     "decompose_projection",
+    "default_target",
     "detect_target_points",
+    "detect_target_points_precise",
     "estimate_projection_dlt",
+    "evaluate_detector",
+    "evaluate_grasps",
+    "evaluate_marker",
+    "format_table",
+    "generate_dataset",
+    "giver_grasp_estimator",
+    "grasp_candidates",
+    "grasp_ratios_from_specs",
     "letterbox",
     "load_calibration",
+    "load_camera_model",
+    "load_split",
+    "make_detector",
     "mean_average_precision",
+    "read_voc",
+    "read_yolo",
     "reprojection_errors",
     "save_calibration",
+    "shaft_ratios_from_specs",
     "voc_ap",
+    "voc_xml",
+    "yolo_lines",
 ]

@@ -31,6 +31,9 @@ ASSET_VERSION = "1"
 
 STEEL_RGBA = (0.62, 0.63, 0.66, 1.0)
 DARK_STEEL_RGBA = (0.30, 0.31, 0.34, 1.0)
+# The CSI's thin flange is anodised magenta so that the two shaft types differ visibly in
+# every view (the CSE keeps its dark-steel collar).
+CSI_COLLAR_RGBA = (0.62, 0.10, 0.55, 1.0)
 BEARING_RGBA = (0.86, 0.66, 0.16, 1.0)
 COGWHEEL_RGBA = (0.10, 0.42, 0.20, 1.0)
 BOX_RGBA = (0.15, 0.30, 0.65, 1.0)
@@ -172,7 +175,7 @@ def _csi() -> ShaftSpec:
         ShaftPart("bearing_0", "bearing", -0.07, 0.016, 0.024, 0.05, BEARING_RGBA),
         ShaftPart("bearing_1", "bearing", 0.03, 0.016, 0.024, 0.05, BEARING_RGBA),
         ShaftPart("cogwheel", "cogwheel", L / 2 - 0.035, 0.024, 0.023, 0.08, COGWHEEL_RGBA),
-        ShaftPart("collar", "collar", -L / 2 + 0.004, 0.008, 0.021, 0.04, DARK_STEEL_RGBA),
+        ShaftPart("collar", "collar", -L / 2 + 0.004, 0.008, 0.021, 0.04, CSI_COLLAR_RGBA),
     )
     return ShaftSpec(
         name="CSI",
