@@ -217,7 +217,9 @@ class PerceptionCfg:
     detector: DetectorCfg = spec(DetectorCfg())
     marker: MarkerCfg = spec(MarkerCfg())
     detect_retries: int = spec(3, lo=0, hi=20)
-    camera_calibration: str = spec("", doc="calibration YAML of the giver's camera ('' = none)")
+    camera_calibration: str = spec(
+        "", doc="giver camera calibration YAML from `fsm-handover calibrate` ('' = renderer's K)"
+    )
 
 
 @dataclass(frozen=True)

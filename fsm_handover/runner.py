@@ -97,14 +97,22 @@ def build_agents(sc: Scenario, backend: Any) -> tuple[Agent, Agent]:
     T_wb_g = T_world_base(sc.robots.giver)
     T_world_box = pose_from_xyz_rpy(sc.scene.box.xyz_m, np.radians(sc.scene.box.rpy_deg))
     T_ex = pose_from_xyz_rpy(sc.scene.exchange.xyz_m, np.radians(sc.scene.exchange.rpy_deg))
+    T_hand_tcp = make_T(np.eye(3), [0.0, 0.0, TCP_IN_HAND_M])
+    K_cam = T_tcp_cam = None
+    if sc.perception.camera_calibration:  # the DLT calibration replaces the renderer's truth
+        from fsm_handover.perception.calibration_scene import load_camera_model
+
+        K_cam, T_hand_cam = load_camera_model(sc.perception.camera_calibration)
+        T_tcp_cam = inv_T(T_hand_tcp) @ T_hand_cam
     giver_kn = Knowledge(
         T_base_box_nominal=inv_T(T_wb_g) @ T_world_box,
         T_base_exchange=T_ex,
         shaft_specs=dict(SHAFT_SPECS),
+        T_tcp_cam=T_tcp_cam,
+        K_cam=K_cam,
     )
     ms = marker_spec(sc.perception.marker.id, sc.perception.marker.length_m, 0.0,
                      MARKER_XYZ_IN_HAND_M, MARKER_RPY_IN_HAND_RAD)
-    T_hand_tcp = make_T(np.eye(3), [0.0, 0.0, TCP_IN_HAND_M])
     receiver_kn = Knowledge(T_marker_tcp=inv_T(ms.T_hand_marker) @ T_hand_tcp,
                             shaft_specs=dict(SHAFT_SPECS))
     truth = backend.truth if sc.perception.detector.name == "oracle" else None

@@ -375,39 +375,12 @@ def load_camera_model(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndar
 
 
 def cell_config_for_scenario(scenario):
-    """The backend cell for a validated scenario: its giver and receiver camera values
-    (size, field of view, clipping, noise) over the backend's defaults (the mounts,
-    arms and scene stay the backend's)."""
-    from dataclasses import replace
+    """The backend cell the scenario's episodes run in (its cameras, their mounts, the arms),
+    drawn for the scenario's own seed, so that the calibration is of the camera the
+    pipeline uses."""
+    from fsm_handover.scene import cell_config, draw_episode
 
-    from fsm_handover.sim_backends.cell_config import CellConfig
-
-    base = CellConfig()
-    robots = getattr(scenario, "robots", None)
-    if robots is None:
-        return base
-    kw = {}
-    for name in ("giver", "receiver"):
-        rcfg = getattr(base, name)
-        sc_cam = getattr(getattr(robots, name, None), "camera", None)
-        if sc_cam is None:
-            continue
-        fields = {}
-        for key in (
-            "width_px",
-            "height_px",
-            "hfov_deg",
-            "near_m",
-            "far_m",
-            "rate_hz",
-            "pixel_noise_std",
-            "depth_noise_std_m",
-        ):
-            if hasattr(sc_cam, key):
-                v = getattr(sc_cam, key)
-                fields[key] = int(v) if key.endswith("_px") else float(v)
-        kw[name] = replace(rcfg, camera=replace(rcfg.camera, **fields))
     try:
-        return replace(base, **kw)
+        return cell_config(scenario, draw_episode(scenario, scenario.seed))
     except FsmHandoverError as exc:
         raise ConfigError(f"the scenario's cameras do not fit the backend: {exc}") from exc

@@ -7,6 +7,7 @@ slightly changed viewpoint, up to ``perception.detect_retries`` times.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -79,6 +80,10 @@ class Detect(State):
         frame = ctx.camera.capture()
         if frame.t_s < self._frame_after_s:
             return None  # the camera's next frame is not due yet
+        kn = ctx.knowledge
+        if kn.K_cam is not None:  # calibrated camera: its K, and its pose from the arm's FK
+            T_tcp = ctx.control.model.fk(ctx.robot.read().q_rad)
+            frame = replace(frame, K=kn.K_cam, T_base_cam=T_tcp @ kn.T_tcp_cam)
         p = ctx.perception
         dets = p.detector.detect(frame.rgb)
         ctx.blackboard["detections"] = dets

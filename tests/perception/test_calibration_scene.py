@@ -22,6 +22,7 @@ from fsm_handover.perception.calibration_scene import (
     face_plates,
     load_camera_model,
 )
+from fsm_handover.scene import GIVER_CAMERA_MOUNT
 from fsm_handover.sim_backends.cell_config import CellConfig
 from fsm_handover.sim_backends.pybullet_backend import PybulletBackend
 from fsm_handover.sim_backends.scene_extras import rpy_of
@@ -142,7 +143,7 @@ def test_scenario_cameras_reach_the_cell():
     cell = cell_config_for_scenario(sc)
     assert cell.giver.camera.hfov_deg == 60.0
     assert cell.giver.camera.width_px == 320
-    assert cell.giver.camera.mount_xyz_m == CellConfig().giver.camera.mount_xyz_m
+    assert cell.giver.camera.mount_xyz_m == GIVER_CAMERA_MOUNT[0]
 
 
 def test_rpy_of_inverts_rpy_to_r_everywhere():
