@@ -124,7 +124,7 @@ def test_partial_nested_section_keeps_other_defaults():
     """Giving one key of a section keeps the section's other defaults, also non-class ones."""
     sc = config.validate({"robots": {"receiver": {"grip_force_N": 30}}})
     assert sc.robots.receiver.grip_force_N == 30.0
-    assert sc.robots.receiver.base.xyz_m == (1.4, 0.0, 0.0)
+    assert sc.robots.receiver.base.xyz_m == (1.1, 0.0, 0.0)
     assert sc.robots.receiver.camera.hfov_deg == 70.0
 
 

@@ -124,7 +124,7 @@ def test_calibrate_cli_prints_and_writes(tmp_path, capsys):
         assert word in text
     K, T = load_camera_model(out)
     assert K[0, 0] == pytest.approx(320.0 / np.tan(np.radians(69.0) / 2), rel=0.01)
-    assert T[:3, 3] == pytest.approx([-0.065, 0.0, 0.04], abs=0.003)
+    assert T[:3, 3] == pytest.approx(GIVER_CAMERA_MOUNT[0], abs=0.003)
 
 
 def test_calibrate_cli_refuses_bad_input(tmp_path, capsys):
