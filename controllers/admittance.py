@@ -36,6 +36,7 @@ import numpy as np
 from fsm_handover.errors import ConfigError
 from fsm_handover.plugins import register
 
+from ._records import fast_constructor
 from ._validate import as_matrix6, as_selection, as_vector, positive
 
 DEFAULT_M_A = np.diag([15.0] * 3 + [0.5] * 3)
@@ -59,6 +60,9 @@ class AdmittanceOutput:
     dx: np.ndarray
     dxd: np.ndarray
     twist_rel_ref: np.ndarray
+
+
+_make_output = fast_constructor(AdmittanceOutput)
 
 
 def giver_selection(f_x_N: float) -> np.ndarray:
@@ -133,6 +137,8 @@ class Admittance:
         self._lim = lim.tolist()
         self._lim_min = min(self._lim)
         self._M_inv = np.linalg.inv(self._M)
+        self._D = np.eye(4)  # work buffer of step(): the relative pose [[R(phi), dp], [0, 1]]
+        self._D_top = self._D.reshape(16)[:12]
         self._check_stability()
         self.reset()
 
@@ -150,6 +156,7 @@ class Admittance:
         """Zero the compliant displacement and its rate."""
         self._x = [0.0] * 6  # plain floats: 6-element numpy operations cost more here
         self._v = [0.0] * 6
+        self._rot_cache: tuple | None = None
 
     @property
     def dx(self) -> np.ndarray:
@@ -180,20 +187,23 @@ class Admittance:
                 (the observer's dead-zoned ``wrench_ee``).
             S: selection, diagonal (6,) (array or list) or diagonal (6, 6), entries in [0, 1].
         """
+        return self._step(T_plan, wrench_ee, selection_list(S))
+
+    def _step(self, T_plan: np.ndarray, wrench_ee: np.ndarray, s: list[float]) -> AdmittanceOutput:
+        # step() with the selection already checked (6 floats in [0, 1])
         h = np.asarray(wrench_ee, dtype=float)
         if h.shape != (6,):
             raise ConfigError(f"expected wrench_ee of shape (6,), got {h.shape}", key="wrench_ee")
-        s = selection_list(S)
         x, v = self._x, self._v
         hl = h.tolist()
+        if not (any(hl) or any(x) or any(v)):  # at rest, no wrench: nothing to integrate
+            return self._idle(T_plan)
         if x[3] or x[4] or x[5]:
-            R = _rpy_tuple(x[3], x[4], x[5])
+            R, cp, sp, cy, sy = self._rotation(x[3], x[4], x[5])
             # wrench rotated from the reference (current ee) frame into the planned frame
             fd = _rot(R, hl[0], hl[1], hl[2])
             md = _rot(R, hl[3], hl[4], hl[5])
             # T(phi)^T m
-            cp, sp = math.cos(x[4]), math.sin(x[4])
-            cy, sy = math.cos(x[5]), math.sin(x[5])
             gen = (
                 fd[0],
                 fd[1],
@@ -210,10 +220,11 @@ class Admittance:
         dt = self._dt
         if self._diag:
             dl, kl, mil = self._dl, self._kl, self._mil
-            for i in range(6):
-                vi = v[i] + dt * (gen[i] - dl[i] * v[i] - kl[i] * x[i]) * mil[i]
-                v[i] = vi
-                x[i] += dt * vi
+            v[:] = [
+                vi + dt * (gi - di * vi - ki * xi) * mi
+                for vi, gi, di, ki, xi, mi in zip(v, gen, dl, kl, x, mil, strict=True)
+            ]
+            x[:] = [xi + dt * vi for xi, vi in zip(x, v, strict=True)]
         else:
             xa, va = np.array(x), np.array(v)
             acc = self._M_inv.dot(np.array(gen) - self._D.dot(va) - self._K.dot(xa))
@@ -229,24 +240,34 @@ class Admittance:
                         v[i] = 0.0
         r, p, y = x[3], x[4], x[5]
         if r or p or y:
-            R = _rpy_tuple(r, p, y)
+            R, cp, sp, cy, sy = self._rotation(r, p, y)
             # relative twist in the reference frame: R^T dp' and R^T T(phi) phi'
-            cp, sp = math.cos(p), math.sin(p)
-            cy, sy = math.cos(y), math.sin(y)
             wd = (cy * cp * v[3] - sy * v[4], sy * cp * v[3] + cy * v[4], -sp * v[3] + v[5])
             twist = list(_rot_t(R, v[0], v[1], v[2]) + _rot_t(R, *wd))
         else:
             R = _IDENTITY3
             twist = v
-        # T_ref = T_plan @ [[R(phi), dp], [0, 1]]
-        D = (R[0], R[1], R[2], x[0], R[3], R[4], R[5], x[1], R[6], R[7], R[8], x[2], 0, 0, 0, 1.0)
-        T_ref = T_plan.dot(np.array(D).reshape(4, 4))
+        # T_ref = T_plan @ [[R(phi), dp], [0, 1]] (the buffer's last row stays [0, 0, 0, 1])
+        self._D_top[:] = (R[0], R[1], R[2], x[0], R[3], R[4], R[5], x[1], R[6], R[7], R[8], x[2])
+        T_ref = T_plan.dot(self._D)
         out = np.array(x + v + twist)
-        return AdmittanceOutput(T_ref, out[:6], out[6:12], out[12:])
+        return _make_output(T_ref, out[:6], out[6:12], out[12:])
+
+    def _rotation(self, r: float, p: float, y: float) -> tuple:
+        """``(R(phi) as 9 floats, cos p, sin p, cos y, sin y)``, cached for the last ``phi``.
+
+        The end of a step and the start of the next one need it at the same ``phi``.
+        """
+        c = self._rot_cache
+        if c is not None and c[0] == r and c[1] == p and c[2] == y:
+            return c[3]
+        val = (_rpy_tuple(r, p, y), math.cos(p), math.sin(p), math.cos(y), math.sin(y))
+        self._rot_cache = (r, p, y, val)
+        return val
 
     def _idle(self, T_plan: np.ndarray) -> AdmittanceOutput:
         z = np.zeros(18)
-        return AdmittanceOutput(np.array(T_plan, dtype=float), z[:6], z[6:12], z[12:])
+        return _make_output(np.array(T_plan, dtype=float), z[:6], z[6:12], z[12:])
 
 
 def selection_list(S: object) -> list[float]:

@@ -28,6 +28,7 @@ import pinocchio as pin
 from fsm_handover.errors import ConfigError
 from fsm_handover.plugins import register
 
+from ._records import fast_constructor
 from ._validate import positive
 from .admittance import Admittance, selection_list
 from .clik_qp import ClikQP, ee_twist_R
@@ -50,6 +51,9 @@ class AdmittanceQPOutput:
     dxd: np.ndarray
     err_twist: np.ndarray
     rigid: np.ndarray
+
+
+_make_output = fast_constructor(AdmittanceQPOutput)
 
 
 @register("admittance", "qp")
@@ -84,6 +88,11 @@ class AdmittanceQP:
             )
         self._w_rigid = None if rigid_weight is None else positive(rigid_weight, "rigid_weight")
         self._patterns: dict[tuple[bool, ...], _Pattern] = {}
+        # the filter's step without re-checking S (unless a subclass overrides step)
+        self._adm_step = (
+            self._adm._step if type(self._adm).step is Admittance.step else self._adm.step
+        )
+        self._by_s: dict[tuple[float, ...], _Pattern] = {}  # selection values -> pattern
 
     @property
     def clik(self) -> ClikQP:
@@ -117,41 +126,59 @@ class AdmittanceQP:
             twist_ff_base: optional planned twist ``[m/s, rad/s]`` in base axes (6,).
         """
         s = selection_list(S)
-        adm = self._adm.step(T_plan, wrench_ee, s)
+        adm = self._adm_step(T_plan, wrench_ee, s)
         clik = self._clik
         q = np.asarray(q, dtype=float)
         M_cur, J = clik.model.kinematics_se3(q)
         err = pin.log6(M_cur.inverse().homogeneous.dot(adm.T_ref)).vector
-        v = clik.gain * err
+        v = clik._gain_vec * err
         v += adm.twist_rel_ref
         if twist_ff_base is not None:
             v += ee_twist_R(M_cur.rotation, twist_ff_base)
-        key = tuple(si == 0.0 for si in s)
-        pattern = self._patterns.get(key)
+        s_key = tuple(s)
+        pattern = self._by_s.get(s_key)
         if pattern is None:
-            pattern = self._patterns[key] = _Pattern(key)
-        lb, ub = clik.velocity_bounds(q)
+            pattern = self._pattern(s_key)
+        lb, ub = clik._bounds(q)
         if pattern.rigid_idx is None:
             P, c = clik.task_cost(q, J, v)
             dq = clik.solve(P, c, lb, ub)
         elif self._w_rigid is None:
-            nc = pattern.n_compliant
-            Jp, vp = J[pattern.perm], v[pattern.perm]  # compliant rows first, then rigid
-            P, c = clik.task_cost(q, Jp[:nc], vp[:nc])
-            dq = clik.solve(P, c, lb, ub, A=Jp[nc:], b=vp[nc:])
+            rows_c, rows_r = pattern.compliant_rows, pattern.rigid_rows
+            P, c = clik.task_cost(q, J[rows_c], v[rows_c])
+            dq = clik.solve(P, c, lb, ub, A=J[rows_r], b=v[rows_r])
         else:
             w = pattern.weights(self._w_rigid)
             P, c = clik.task_cost(q, J * w[:, None], v * w)
             dq = clik.solve(P, c, lb, ub)
-        return AdmittanceQPOutput(
-            dq, q + clik.dt_s * dq, adm.T_ref, adm.dx, adm.dxd, err, pattern.rigid_mask
+        return _make_output(
+            dq, q + clik._dt_vec * dq, adm.T_ref, adm.dx, adm.dxd, err, pattern.rigid_mask
         )
+
+    def _pattern(self, s_key: tuple[float, ...]) -> _Pattern:
+        key = tuple(si == 0.0 for si in s_key)
+        pattern = self._patterns.get(key)
+        if pattern is None:
+            pattern = self._patterns[key] = _Pattern(key)
+        if len(self._by_s) >= 256:  # S varies continuously: keep the cache small
+            self._by_s.clear()
+        self._by_s[s_key] = pattern
+        return pattern
 
 
 class _Pattern:
     """Index arrays of one rigid/compliant pattern (cached: S takes few distinct values)."""
 
-    __slots__ = ("compliant_idx", "rigid_idx", "rigid_mask", "perm", "n_compliant", "_weights")
+    __slots__ = (
+        "compliant_idx",
+        "rigid_idx",
+        "rigid_mask",
+        "perm",
+        "n_compliant",
+        "compliant_rows",
+        "rigid_rows",
+        "_weights",
+    )
 
     def __init__(self, rigid: tuple[bool, ...]) -> None:
         mask = np.array(rigid, dtype=bool)
@@ -161,6 +188,9 @@ class _Pattern:
         self.compliant_idx = np.flatnonzero(~mask)
         self.n_compliant = int(self.compliant_idx.size)
         self.perm = np.concatenate((self.compliant_idx, np.flatnonzero(mask)))
+        # row selectors: a slice where the rows are contiguous (a view, no copy), else indices
+        self.compliant_rows = _rows(self.compliant_idx)
+        self.rigid_rows = _rows(np.flatnonzero(mask))
         self._weights: dict[float, np.ndarray] = {}
 
     def weights(self, w_rigid: float) -> np.ndarray:
@@ -168,3 +198,10 @@ class _Pattern:
         if w is None:
             w = self._weights[w_rigid] = np.where(self.rigid_mask, np.sqrt(w_rigid), 1.0)
         return w
+
+
+def _rows(idx: np.ndarray) -> slice | np.ndarray:
+    """``slice(a, b)`` if ``idx`` is ``a, a+1, ..., b-1`` (selects the same rows), else ``idx``."""
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + int(idx.size))
+    return idx

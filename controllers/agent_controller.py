@@ -29,6 +29,7 @@ from fsm_handover.errors import ConfigError, SolverError
 from fsm_handover.plugins import register
 from fsm_handover.sim_backends.base import JointState
 
+from ._records import fast_constructor
 from ._validate import as_selection, as_transform, one_of, positive
 from .admittance_qp import AdmittanceQP
 from .assets_path import panda_urdf_path
@@ -128,6 +129,9 @@ class ControllerStatus:
     saturated: bool
     qp_failed: bool
     trajectory_done: bool
+
+
+_make_status = fast_constructor(ControllerStatus)
 
 
 @register("controller", "agent")
@@ -386,7 +390,7 @@ class AgentController:
         self._T_ref_last = T_ref
         imp = self._imp.step(q, dq, q_ref, terms, dq_ref)
         self._last_tau = imp.tau_Nm
-        self._status = ControllerStatus(
+        self._status = _make_status(
             t, q_ref, dq_ref, T_plan, T_ref, terms.T_base_ee, err, np.asarray(S, float), obs,
             imp.tau_Nm, imp.saturated, failed, done,
         )  # fmt: skip

@@ -34,6 +34,7 @@ import qpsolvers
 from fsm_handover.errors import ConfigError, SolverError
 from fsm_handover.plugins import register
 
+from ._records import fast_constructor
 from ._validate import as_vector, positive
 from .robot_model import RobotModel
 
@@ -66,6 +67,9 @@ class ClikOutput:
     dq_radps: np.ndarray
     q_ref_rad: np.ndarray
     err_twist: np.ndarray
+
+
+_make_output = fast_constructor(ClikOutput)
 
 
 def pose_error_ee(T_cur: np.ndarray, T_ref: np.ndarray) -> np.ndarray:
@@ -119,6 +123,7 @@ class ClikQP:
             )
         self._model = model
         self._dt = positive(dt_s, "dt_s")
+        self._dt_vec = np.full(model.nv, self._dt)  # array x array beats float x array
         self.gain = gain
         if solver not in qpsolvers.available_solvers:
             raise ConfigError(
@@ -162,6 +167,7 @@ class ClikQP:
                 key="damping",
             )
         self._n = n
+        self._wk_vec = np.full(n, self._w_post * self._k_post)
         opts = _osqp_defaults() if solver == "osqp" else {}
         opts.update(solver_options or {})
         self._options = opts
@@ -173,6 +179,7 @@ class ClikQP:
             self._A_none = np.zeros((0, n))
             self._sense_box = np.zeros(n, dtype=c_int)
             self._sense_eq: dict[int, np.ndarray] = {}
+            self._bounds_eq: dict[int, tuple[np.ndarray, np.ndarray, list]] = {}  # buffers
 
     # ------------------------------------------------------------------ properties
     @property
@@ -210,6 +217,7 @@ class ClikQP:
         if g * self._dt > 1.0:
             raise ConfigError(f"gain * dt_s must be <= 1, got {g} * {self._dt}", key="gain")
         self._gain = g
+        self._gain_vec = np.full(6, g)
 
     # ------------------------------------------------------------------ building blocks
     def velocity_bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -217,13 +225,19 @@ class ClikQP:
 
         Away from the limits (the usual case) these are the velocity limits themselves.
         """
-        ql = q.tolist()
-        far = self._far_lo
-        for qi, lo, hi in zip(ql, far, self._far_hi, strict=True):
+        lb, ub = self._bounds(q)
+        if lb is self._dq_lo:
+            return lb.copy(), ub.copy()
+        return lb, ub
+
+    def _bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # velocity_bounds without the copies: away from the limits it returns the limit
+        # arrays themselves (read, never written, by the solvers)
+        for qi, lo, hi in zip(q.tolist(), self._far_lo, self._far_hi, strict=True):
             if qi < lo or qi > hi:
                 break
         else:  # every joint farther than dq_max * dt from its bounds
-            return self._dq_lo.copy(), self._dq_hi.copy()
+            return self._dq_lo, self._dq_hi
         qs = q * self._inv_dt
         lb = self._q_lo_dt - qs
         np.maximum(lb, self._dq_lo, out=lb)
@@ -240,11 +254,16 @@ class ClikQP:
 
         ``J``: task Jacobian (m, n); ``v_des``: desired task velocity (m,) [m/s, rad/s].
         """
-        P = J.T.dot(J)
+        JT = J.T
+        P = JT.dot(J)
         P += self._reg
-        c = -J.T.dot(v_des)
+        c = JT.dot(v_des)
         if self._w_post:
-            c -= (self._w_post * self._k_post) * (self._q_post - q)
+            # -(J^T v) - w k (q_post - q) computed as -(J^T v + w k (q_post - q)): the same bits
+            post = np.subtract(self._q_post, q)
+            post *= self._wk_vec
+            c += post
+        np.negative(c, out=c)
         return P, c
 
     def solve(
@@ -264,13 +283,20 @@ class ClikQP:
             if A is None or A.shape[0] == 0:
                 x, _, flag, _ = self._daqp_solve(P, c, self._A_none, ub, lb, self._sense_box)
             else:
-                m = A.shape[0]
+                m, n = A.shape[0], self._n
                 sense = self._sense_eq.get(m)
                 if sense is None:
-                    sense = self._sense_eq[m] = np.zeros(self._n + m, dtype=c_int)
-                    sense[self._n :] = 5
-                bu = np.concatenate((ub, b))
-                bl = np.concatenate((lb, b))
+                    sense = self._sense_eq[m] = np.zeros(n + m, dtype=c_int)
+                    sense[n:] = 5
+                    self._bounds_eq[m] = (np.empty(n + m), np.empty(n + m), [False])
+                bu, bl, last = self._bounds_eq[m]  # [ub; b], [lb; b] (daqp keeps no reference)
+                if not (ub is self._dq_hi and lb is self._dq_lo and last[0]):
+                    # the velocity limits themselves (the usual bounds) are copied only once
+                    bu[:n] = ub
+                    bl[:n] = lb
+                    last[0] = ub is self._dq_hi and lb is self._dq_lo
+                bu[n:] = b
+                bl[n:] = b
                 x, _, flag, _ = self._daqp_solve(P, c, np.ascontiguousarray(A), bu, bl, sense)
             if flag > 0:
                 return x
@@ -320,13 +346,13 @@ class ClikQP:
         q = np.asarray(q, dtype=float)
         M_cur, J = self._model.kinematics_se3(q)
         err = pin.log6(M_cur.inverse().homogeneous.dot(T_ref)).vector
-        v = self._gain * err
+        v = self._gain_vec * err
         if twist_ff_base is not None:
             v += ee_twist_R(M_cur.rotation, twist_ff_base)
         P, c = self.task_cost(q, J, v)
-        lb, ub = self.velocity_bounds(q)
+        lb, ub = self._bounds(q)
         dq = self.solve(P, c, lb, ub)
-        return ClikOutput(dq, q + self._dt * dq, err)
+        return _make_output(dq, q + self._dt_vec * dq, err)
 
 
 def ee_twist(T_base_ee: np.ndarray, twist_base: np.ndarray) -> np.ndarray:
@@ -337,4 +363,6 @@ def ee_twist(T_base_ee: np.ndarray, twist_base: np.ndarray) -> np.ndarray:
 def ee_twist_R(R_base_ee: np.ndarray, twist_base: np.ndarray) -> np.ndarray:
     """A twist in base axes ``[v, w]`` (6,) re-expressed in the axes of ``R_base_ee`` (3, 3)."""
     # each 3-vector (a row) times R is R^T v
-    return np.asarray(twist_base, dtype=float).reshape(2, 3).dot(R_base_ee).ravel()
+    if type(twist_base) is not np.ndarray or twist_base.dtype != np.float64:
+        twist_base = np.asarray(twist_base, dtype=float)
+    return twist_base.reshape(2, 3).dot(R_base_ee).ravel()

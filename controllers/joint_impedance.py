@@ -17,6 +17,7 @@ import numpy as np
 from fsm_handover.errors import ConfigError
 from fsm_handover.plugins import register
 
+from ._records import fast_constructor
 from ._validate import as_vector, positive
 from .robot_model import ModelTerms
 
@@ -42,6 +43,9 @@ class ImpedanceOutput:
     tau_Nm: np.ndarray
     tau_unclipped_Nm: np.ndarray
     saturated: bool
+
+
+_make_output = fast_constructor(ImpedanceOutput)
 
 
 @register("controller", "joint_impedance")
@@ -129,18 +133,23 @@ class JointImpedance:
             raise ConfigError(
                 f"expected q, dq of shape ({self._n},), got {q.shape}, {dq.shape}", key="q"
             )
-        dq_err = dq if dq_ref is None else dq - dq_ref
-        tau = self._K_p * (q_ref - q)
-        tau -= self._K_d * dq_err
+        # same operations as K_p (q_ref - q) - K_d (dq - dq_ref) + g + C dq, in place
+        tau = np.subtract(q_ref, q)
+        tau *= self._K_p
+        damp = dq * self._K_d if dq_ref is None else np.subtract(dq, dq_ref)
+        if dq_ref is not None:
+            damp *= self._K_d
+        tau -= damp
         tau += terms.g
         if self._coriolis:
             tau += terms.C.dot(dq)
         raw = tau.copy()
         np.minimum(tau, self._tau_max, out=tau)
         np.maximum(tau, self._tau_lo, out=tau)
-        if self._prev is not None:
-            np.minimum(tau, self._prev + self._dtau_step, out=tau)
-            np.maximum(tau, self._prev - self._dtau_step, out=tau)
+        prev = self._prev
+        if prev is not None:
+            np.minimum(tau, prev + self._dtau_step, out=tau)
+            np.maximum(tau, prev - self._dtau_step, out=tau)
         saturated = raw.tolist() != tau.tolist()
         self._prev = tau
-        return ImpedanceOutput(tau.copy(), raw, saturated)
+        return _make_output(tau.copy(), raw, saturated)

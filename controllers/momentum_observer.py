@@ -31,6 +31,7 @@ from scipy.linalg.lapack import dposv as _dposv  # scipy: a dependency of qpsolv
 from fsm_handover.errors import ConfigError
 from fsm_handover.plugins import register
 
+from ._records import fast_constructor
 from ._validate import positive
 from .robot_model import ModelTerms
 
@@ -52,19 +53,35 @@ class ObserverOutput:
     wrench_ee: np.ndarray
 
 
+_make_output = fast_constructor(ObserverOutput)
+
+
 def deadzone(x: np.ndarray, threshold: np.ndarray | float) -> np.ndarray:
     """Continuous dead zone: 0 where ``|x| <= threshold``, else ``sign(x) (|x| - threshold)``."""
     return np.sign(x) * np.maximum(np.abs(x) - threshold, 0.0)
 
 
-def _deadzone(x: np.ndarray, thr: list[float]) -> np.ndarray:
-    # same as deadzone() for 6 values; plain floats are faster than 5 numpy calls here
-    return np.array(
-        [
-            v - t if v > t else (v + t if v < -t else 0.0)
-            for v, t in zip(x.tolist(), thr, strict=True)
-        ]
-    )
+def _deadzone_pair(
+    h_base: np.ndarray, h_ee: np.ndarray, thr: list[float], thr2: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(deadzone(h_base, thr), deadzone(h_ee, thr))``, on plain floats (faster for 12 values).
+
+    ``thr``: the 6 thresholds twice (12,); ``thr2``: (force, moment) thresholds squared.
+    If ``|f| <= thr_f`` and ``|m| <= thr_m`` (2-norms) every component of both frames lies
+    inside the dead zone (a rotation keeps the norm), so both outputs are exactly zero
+    without a pass over the components.
+    """
+    f0, f1, f2, m0, m1, m2 = h_base.tolist()
+    if f0 * f0 + f1 * f1 + f2 * f2 <= thr2[0] and m0 * m0 + m1 * m1 + m2 * m2 <= thr2[1]:
+        z = np.zeros(12)
+    else:
+        z = np.array(
+            [
+                v - t if v > t else (v + t if v < -t else 0.0)
+                for v, t in zip((f0, f1, f2, m0, m1, m2, *h_ee.tolist()), thr, strict=True)
+            ]
+        )
+    return z[:6], z[6:]
 
 
 @register("observer", "momentum")
@@ -115,6 +132,9 @@ class MomentumObserver:
         thr_f = positive(deadzone_N, "deadzone_N", allow_zero=True)
         thr_m = positive(deadzone_Nm, "deadzone_Nm", allow_zero=True)
         self._thr_list = [thr_f] * 3 + [thr_m] * 3
+        self._thr_list2 = self._thr_list * 2
+        # squared, and a hair below, so that the norm test never disagrees with the per-axis one
+        self._thr_sq = (thr_f * thr_f * (1.0 - 1e-12), thr_m * thr_m * (1.0 - 1e-12))
         lam = positive(pinv_damping, "pinv_damping", allow_zero=True)
         self._lam2I = np.eye(6) * lam * lam if lam > 0.0 else None
         if int(bias_ticks) != bias_ticks or bias_ticks < 0:
@@ -203,10 +223,11 @@ class MomentumObserver:
             self._r = np.zeros(n)
         else:
             step = tau + self._u_prev
-            step *= self._dt
+            step *= self._dt_vec
             self._z += step
             p -= self._z
-            self._r = self._K * p
+            p *= self._K_vec
+            self._r = p
         r = self._r
         self._u_prev = beta + r  # beta_k + r_k, integrated with tau_k at the next sample
         if self._calib_left:
@@ -222,8 +243,8 @@ class MomentumObserver:
             h_base = np.linalg.lstsq(J.T, r, rcond=1e-9)[0]
         # [R^T f, R^T m]: each row times R
         h_ee = h_base.reshape(2, 3).dot(terms.T_base_ee[:3, :3]).ravel()
-        thr = self._thr_list
-        return ObserverOutput(r, h_base, _deadzone(h_base, thr), h_ee, _deadzone(h_ee, thr))
+        dz_base, dz_ee = _deadzone_pair(h_base, h_ee, self._thr_list2, self._thr_sq)
+        return _make_output(r, h_base, dz_base, h_ee, dz_ee)
 
     def _check_sizes(self, n: int) -> None:
         for name, arr in (("K_o", self._K), ("friction", self._F)):
@@ -234,6 +255,9 @@ class MomentumObserver:
         if self._bias is not None and self._bias.shape != (n,):
             self._bias = None
         self._n = n
+        # per-joint copies: array x array is cheaper than float x array, and gives the same bits
+        self._K_vec = np.broadcast_to(self._K, (n,)).astype(float)
+        self._dt_vec = np.full(n, self._dt)
 
     def _calibration_tick(self, r: np.ndarray) -> None:
         if self._calib_skip:

@@ -24,6 +24,7 @@ import pinocchio as pin
 
 from fsm_handover.errors import ConfigError
 
+from ._records import fast_constructor
 from ._validate import as_vector, positive
 
 PANDA_FINGER_JOINTS: tuple[str, ...] = ("panda_finger_joint1", "panda_finger_joint2")
@@ -52,6 +53,9 @@ class ModelTerms:
     M: np.ndarray
     C: np.ndarray
     g: np.ndarray
+
+
+_make_terms = fast_constructor(ModelTerms)
 
 
 class RobotModel:
@@ -343,4 +347,4 @@ class RobotModel:
         M = pin.crba(m, d, q)
         C = pin.computeCoriolisMatrix(m, d, q, dq)
         g = pin.computeGeneralizedGravity(m, d, q)
-        return ModelTerms(T, J_ee, J_world, M, C, g)
+        return _make_terms(T, J_ee, J_world, M, C, g)

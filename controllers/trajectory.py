@@ -106,6 +106,9 @@ class MinJerkSE3:
             C[:3, :3] = self._R0 @ K @ K
         D[:3, 3] = self._dp
         self._A, self._B, self._C, self._D = A, B, C, D
+        # ADBC[i, k, j] = (A, D, B, C)[k][i, j]: coef (4,) . ADBC is the 4x4 sum of the four
+        # terms, one product per sample instead of six 4x4 operations
+        self._ADBC = np.stack((A, D, B, C), axis=1)
         self._W = np.concatenate((self._dp, self._w_base))
 
     @property
@@ -155,9 +158,10 @@ class MinJerkSE3:
             return TrajectorySample(self._T1.copy(), np.zeros(6))
         tau = max(tau, 0.0)
         s, ds, _ = min_jerk(tau)
-        a = s * self._angle_rad
-        out = self._A + s * self._D
         if self._angle_rad > 0.0:
-            out += math.sin(a) * self._B
-            out += (1.0 - math.cos(a)) * self._C
+            a = s * self._angle_rad
+            coef = (1.0, s, math.sin(a), 1.0 - math.cos(a))
+        else:
+            coef = (1.0, s, 0.0, 0.0)
+        out = np.array(coef).dot(self._ADBC)  # A + s D + sin(a) B + (1 - cos(a)) C, (4, 4)
         return TrajectorySample(out, (ds / T) * self._W)

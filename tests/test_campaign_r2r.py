@@ -25,7 +25,8 @@ def check(c: dict, min_rate: float) -> None:
     failures = [(t["seed"], t["outcome"], t["finals"]) for t in trials if not t["success"]]
     assert s["success_rate"] >= min_rate, (s, failures)
     assert not any(t["object_dropped"] for t in trials), failures
-    assert "drop" not in s["outcomes"] and "premature_release" not in s["outcomes"]
+    assert "drop" not in s["outcomes"]
+    assert "premature_release" not in s["outcomes"]
     assert s["peak_force_N"]["max"] <= 25.0, s
 
 

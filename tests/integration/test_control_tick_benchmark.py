@@ -1,0 +1,46 @@
+"""Smoke test of benchmarks/control_tick.py: a --quick run ends with the JSON it promises."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import qpsolvers
+
+SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "control_tick.py"
+
+
+def _positive(x: object) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(x) and x > 0.0
+
+
+def test_quick_benchmark_prints_every_key_as_its_last_line():
+    """``--quick`` runs to the end; its last line is one JSON object with all the keys."""
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPT), "--quick"],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    last = proc.stdout.strip().splitlines()[-1]
+    result = json.loads(last)
+    assert result["quick"] is True
+    for key in ("model_us", "observer_us", "admittance_us", "admittance_qp_us"):
+        assert _positive(result[key]), key
+    for key in ("io_us", "step_us", "rtf_two_robots"):
+        assert _positive(result[key]), key
+    clik = result["clik_us"]
+    assert {"daqp", "osqp", "daqp_direct"} <= set(clik)
+    assert set(clik) - {"daqp_direct"} <= set(qpsolvers.available_solvers)
+    assert all(_positive(v) for v in clik.values())
+    ticks = result["tick_per_robot_us"]
+    assert ticks["solver"] == "daqp"
+    for table in (ticks, result["tick_in_loop_us"]):
+        assert all(_positive(table[mode]) for mode in ("rigid", "compliant", "giver"))
+    assert set(result["render_ms"]) == {"640x480", "320x240"}
+    assert all(_positive(v) for v in result["render_ms"].values())
