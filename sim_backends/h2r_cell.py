@@ -45,7 +45,11 @@ from fsm_handover.sim_backends.h2r_assets import (
     build_h2r_assets,
     object_spec,
 )
-from fsm_handover.sim_backends.pybullet_camera import projection_matrix, zbuffer_to_depth
+from fsm_handover.sim_backends.pybullet_camera import (
+    add_noise,
+    projection_matrix,
+    zbuffer_to_depth,
+)
 
 _GL_FROM_OPT = np.diag([1.0, -1.0, -1.0, 1.0])
 ARM_MODES = ("torque", "position")
@@ -289,13 +293,7 @@ class FixedCamera:
             return last
         rgb, depth = self.render()
         cfg = self.config
-        if cfg.pixel_noise_std > 0.0:
-            noisy = rgb.astype(np.float32) + self._rng.normal(0.0, cfg.pixel_noise_std, rgb.shape)
-            rgb = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
-        if cfg.depth_noise_std_m > 0.0:
-            valid = depth > 0.0
-            noise = self._rng.normal(0.0, cfg.depth_noise_std_m, depth.shape).astype(np.float32)
-            depth = np.where(valid, np.maximum(depth + noise, 0.0), 0.0).astype(np.float32)
+        rgb, depth = add_noise(rgb, depth, cfg, self._rng)
         rgb.flags.writeable = False
         depth.flags.writeable = False
         frame = RGBDFrame(rgb=rgb, depth_m=depth, K=self.K, T_base_cam=self.T_base_cam, t_s=t)

@@ -61,6 +61,21 @@ def projection_matrix(
     return P
 
 
+def add_noise(
+    rgb: np.ndarray, depth: np.ndarray, cfg: CameraConfig, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Gaussian pixel noise (``cfg.pixel_noise_std``, 8-bit levels) and depth noise
+    (``cfg.depth_noise_std_m`` [m], on valid pixels only) from ``rng``; no-ops at zero."""
+    if cfg.pixel_noise_std > 0.0:
+        noisy = rgb.astype(np.float32) + rng.normal(0.0, cfg.pixel_noise_std, rgb.shape)
+        rgb = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+    if cfg.depth_noise_std_m > 0.0:
+        valid = depth > 0.0
+        noise = rng.normal(0.0, cfg.depth_noise_std_m, depth.shape).astype(np.float32)
+        depth = np.where(valid, np.maximum(depth + noise, 0.0), 0.0).astype(np.float32)
+    return rgb, depth
+
+
 def zbuffer_to_depth(zbuf: np.ndarray, near_m: float, far_m: float) -> np.ndarray:
     """Metric depth along the optical axis [m] (float32) from an OpenGL z-buffer in [0, 1].
 
@@ -175,13 +190,7 @@ class PybulletCamera:
         rgb, zbuf, _ = self.render()
         cfg = self.config
         depth = zbuffer_to_depth(zbuf, cfg.near_m, cfg.far_m)
-        if cfg.pixel_noise_std > 0.0:
-            noisy = rgb.astype(np.float32) + self._rng.normal(0.0, cfg.pixel_noise_std, rgb.shape)
-            rgb = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
-        if cfg.depth_noise_std_m > 0.0:
-            valid = depth > 0.0
-            noise = self._rng.normal(0.0, cfg.depth_noise_std_m, depth.shape).astype(np.float32)
-            depth = np.where(valid, np.maximum(depth + noise, 0.0), 0.0).astype(np.float32)
+        rgb, depth = add_noise(rgb, depth, cfg, self._rng)
         T = self.T_base_cam()
         for arr in (rgb, depth, T):
             arr.flags.writeable = False
