@@ -52,7 +52,8 @@ class HandoverMonitor:
     shaft_on_env: bool = True
     contact_log: list[tuple[float, tuple[str, ...]]] = field(default_factory=list)
 
-    def _holds(self, robot: str) -> bool:
+    def holds(self, robot: str) -> bool:
+        """True if both fingers of ``robot`` touch the shaft now (truth)."""
         return all(self.truth.contacts("shaft", f"{robot}/{f}").in_contact for f in FINGERS)
 
     def _touches(self, robot: str) -> bool:
@@ -62,10 +63,10 @@ class HandoverMonitor:
         f = sum(self.truth.contacts("shaft", f"{robot}/{fg}").force_on_a_world_N for fg in FINGERS)
         return float(np.dot(f, axis))
 
-    def giver_opened(self, receiver_holds: bool) -> None:
+    def giver_opened(self) -> None:
         """The giver's machine decided to release: record whether the receiver held then."""
         if self.released_while_receiver_held is None:
-            self.released_while_receiver_held = receiver_holds
+            self.released_while_receiver_held = self.holds("receiver")
 
     def sample(self, t_s: float) -> None:
         """Record the truth at time ``t_s``."""
@@ -74,8 +75,8 @@ class HandoverMonitor:
         if not self.contact_log or self.contact_log[-1][1] != touching:
             self.contact_log.append((round(t_s, 3), touching))
         g_touch = self._touches("giver")
-        self.giver_holds = self._holds("giver")
-        self.receiver_holds = self._holds("receiver")
+        self.giver_holds = self.holds("giver")
+        self.receiver_holds = self.holds("receiver")
         r_touch = self._touches("receiver")
         on_env = any(tr.contacts("shaft", e).in_contact for e in ENVIRONMENT)
         self.shaft_on_env = on_env

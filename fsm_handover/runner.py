@@ -148,7 +148,8 @@ class EpisodeResult:
     records: list[Record] = field(default_factory=list)
 
 
-def _phase_durations(records: list[Record], agent: str, t_end: float) -> dict[str, float]:
+def _phase_durations(records: list[Record], agent: str) -> dict[str, float]:
+    """Time spent in each top-level state of ``agent`` [s], from its transitions."""
     out: dict[str, float] = {}
     t0, state = 0.0, None
     for r in records:
@@ -201,7 +202,7 @@ def run_episode(
 
         def on_release(r: Record) -> None:  # judged from the truth at that instant
             if isinstance(r, TransitionRecord) and r.agent == "giver" and r.outcome == "pulled":
-                monitor.giver_opened(monitor._holds("receiver"))
+                monitor.giver_opened()
 
         giver.machine.add_listener(on_release)
         dt = backend.dt_s
@@ -251,7 +252,7 @@ def run_episode(
             "finals": finals,
             "shaft_type": draw.shaft_type,
             "duration_s": round(t_end, 4),
-            "phase_durations_s": {a.name: _phase_durations(rec.records, a.name, t_end)
+            "phase_durations_s": {a.name: _phase_durations(rec.records, a.name)
                                   for a in agents},
             "peak_force_N": {k_: round(v, 3) for k_, v in peak.items()},
             "release_force_N": giver.ctx.blackboard.get("release_force_N"),
