@@ -23,6 +23,7 @@ from fsm_handover import plugins
 from fsm_handover.agent import Agent, AgentContext, Knowledge, Perception
 from fsm_handover.config import Scenario, to_dict
 from fsm_handover.diagram import to_mermaid
+from fsm_handover.errors import ConfigError
 from fsm_handover.frames import inv_T, make_T, pose_from_xyz_rpy
 from fsm_handover.metrics import HandoverMonitor, judge
 from fsm_handover.scene import (
@@ -40,32 +41,52 @@ SETTLE_AFTER_DONE_S = 0.5
 TCP_IN_HAND_M = 0.1034
 
 
+def _make(kind: str, name: str, key: str, *args: Any, **kw: Any) -> Any:
+    """Build plugin ``name`` of ``kind`` with the built-in's arguments; a plugin that does not
+    take them is a :class:`ConfigError` naming the key."""
+    cls = plugins.get(kind, name, key=key)
+    try:
+        return cls(*args, **kw)
+    except TypeError as exc:
+        raise ConfigError(f"{kind} plugin '{name}' does not take the arguments of this slot: "
+                          f"{exc}", key=key) from None
+
+
 def build_controller(sc: Scenario) -> Any:
-    """One arm's control stack from the scenario's ``controllers`` section."""
-    from fsm_handover.controllers import (
-        Admittance,
-        AdmittanceQP,
-        AgentController,
-        ClikQP,
-        JointImpedance,
-        MomentumObserver,
-        RobotModel,
-    )
+    """One arm's control stack from the scenario's ``controllers`` section.
+
+    Each part is the plugin named in the scenario (built-ins: observer ``momentum``, ik
+    ``clik_qp``, admittance ``qp``, controller ``joint_impedance``), constructed with the
+    built-in's arguments, so a plugin that takes the same arguments can replace it.
+    """
+    from fsm_handover.controllers import Admittance, AdmittanceQP, AgentController, RobotModel
     from fsm_handover.controllers.assets_path import panda_urdf_path
 
     c, dt = sc.controllers, sc.backend.dt_s
     model = RobotModel(panda_urdf_path())
-    obs = MomentumObserver(
+    obs = _make(
+        "observer", c.observer.name, "controllers.observer.name",
         K_o=c.observer.K_o_per_s, dt_s=dt, deadzone_N=c.observer.deadzone_N,
         deadzone_Nm=c.observer.deadzone_Nm, bias_ticks=int(round(c.observer.bias_s / dt)),
     )
-    ik = ClikQP(model, dt_s=dt, gain=c.ik.gain_per_s, solver=c.ik.solver, damping=c.ik.damping,
-                posture_weight=c.ik.posture_weight)
-    imp = JointImpedance(K_p=c.impedance.kp, K_d=c.impedance.kd, tau_max=model.tau_max_Nm,
-                         dt_s=dt)
+    ik = _make(
+        "ik", c.ik.name, "controllers.ik.name",
+        model, dt_s=dt, gain=c.ik.gain_per_s, solver=c.ik.solver, damping=c.ik.damping,
+        posture_weight=c.ik.posture_weight,
+    )
+    imp = _make(
+        "controller", c.impedance.name, "controllers.impedance.name",
+        K_p=c.impedance.kp, K_d=c.impedance.kd, tau_max=model.tau_max_Nm, dt_s=dt,
+    )
+    adm_cls = plugins.get("admittance", c.admittance.name, key="controllers.admittance.name")
+    if not (isinstance(adm_cls, type) and issubclass(adm_cls, AdmittanceQP)):
+        raise ConfigError(
+            f"admittance plugin '{c.admittance.name}' is not a QP admittance (the controller "
+            "needs one QP per tick); use 'qp'", key="controllers.admittance.name",
+        )
     adm = Admittance(np.diag(c.admittance.M_a), np.diag(c.admittance.D_a),
                      np.diag(c.admittance.K_a), dt_s=dt)
-    return AgentController(model, obs, ik, imp, AdmittanceQP(ik, adm))
+    return AgentController(model, obs, ik, imp, adm_cls(ik, adm))
 
 
 def _detector(sc: Scenario, truth: Any) -> Any:

@@ -125,3 +125,16 @@ def test_no_shaft_detected():
     assert s["outcome"] == "detect_failed"
     tries = [e for e in s["events"]["giver"] if e[1] == "detect.failed"]
     assert len(tries) == sc.perception.detect_retries + 1
+
+
+def test_controller_plugins_come_from_the_scenario():
+    """The control stack is built from the plugins the scenario names; a misfit is refused."""
+    from fsm_handover.errors import ConfigError
+    from fsm_handover.runner import build_controller
+
+    ctrl = build_controller(validate({"controllers": {"ik": {"solver": "osqp"}}}))
+    assert type(ctrl).__name__ == "AgentController"
+    for override, key in (({"admittance": {"name": "ode"}}, "controllers.admittance.name"),
+                          ({"impedance": {"name": "agent"}}, "controllers.impedance.name")):
+        with pytest.raises(ConfigError, match=key):
+            build_controller(validate({"controllers": override}))
