@@ -163,6 +163,27 @@ def _canonical_sign(v: np.ndarray) -> np.ndarray:
     return v
 
 
+def axis_span_and_gaps(
+    box: np.ndarray, c: np.ndarray, u: np.ndarray
+) -> tuple[np.ndarray, tuple[float, float], np.ndarray]:
+    """The δ geometry of one shaft, generalised to any in-plane angle.
+
+    ``box``: the shaft's box (4,) [px]; ``c``: the two bearing centres (2, 2) [px] in the
+    order of the unit axis ``u`` (2,). Returns ``mid`` (their midpoint), ``span`` (the
+    shaft box's extent along the axis through ``mid``, as coordinates along ``u``) and
+    ``delta`` (2,): the gap between each bearing centre and that end of the shaft [px].
+    """
+    mid = c.mean(axis=0)
+    span = _clip_line_to_box(mid, u, box)
+    if span is None:
+        corners = np.array([[box[0], box[1]], [box[2], box[1]], [box[2], box[3]], [box[0], box[3]]])
+        proj = (corners - mid) @ u
+        span = (float(proj.min()), float(proj.max()))
+    s0, s1 = (c - mid) @ u  # s0 < 0 < s1
+    delta = np.array([max(s0 - span[0], 0.0), max(span[1] - s1, 0.0)])
+    return mid, span, delta
+
+
 class GraspEstimator:
     """Grasp point and shaft orientation (see the module docstring).
 
@@ -294,17 +315,7 @@ class GraspEstimator:
         c = np.array([pair[0].center_px, pair[1].center_px])
         u = c[1] - c[0]
         u = u / np.linalg.norm(u)
-        mid = c.mean(axis=0)
-        box = shaft.box_xyxy_px
-        span = _clip_line_to_box(mid, u, box)
-        if span is None:
-            corners = np.array(
-                [[box[0], box[1]], [box[2], box[1]], [box[2], box[3]], [box[0], box[3]]]
-            )
-            proj = (corners - mid) @ u
-            span = (float(proj.min()), float(proj.max()))
-        s0, s1 = (c - mid) @ u  # s0 < 0 < s1
-        delta = np.array([max(s0 - span[0], 0.0), max(span[1] - s1, 0.0)])
+        mid, span, delta = axis_span_and_gaps(shaft.box_xyxy_px, c, u)
         if abs(delta[1] - delta[0]) < self.min_delta_diff_px or delta[0] == delta[1]:
             raise GraspEstimationError(
                 "ambiguous_orientation",

@@ -30,7 +30,7 @@ from .grasp_estimator import (
     GraspEstimationError,
     GraspEstimator,
     ShaftImageEstimate,
-    _clip_line_to_box,
+    axis_span_and_gaps,
 )
 
 
@@ -75,17 +75,7 @@ class FindingGraspEstimator(GraspEstimator):
                 f"the two bearings are {n:.1f} px apart (< {self.min_bearing_sep_px})",
             )
         u = d / n
-        mid = c.mean(axis=0)
-        box = shaft.box_xyxy_px
-        span = _clip_line_to_box(mid, u, box)
-        if span is None:
-            corners = np.array(
-                [[box[0], box[1]], [box[2], box[1]], [box[2], box[3]], [box[0], box[3]]]
-            )
-            proj = (corners - mid) @ u
-            span = (float(proj.min()), float(proj.max()))
-        s0, s1 = (c - mid) @ u
-        delta = np.array([max(s0 - span[0], 0.0), max(span[1] - s1, 0.0)])
+        mid, span, delta = axis_span_and_gaps(shaft.box_xyxy_px, c, u)
         p = c[0] + self.grasp_ratio[shaft.class_name] * d
         return ShaftImageEstimate(
             shaft=shaft,
