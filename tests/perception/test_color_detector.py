@@ -17,20 +17,13 @@ from fsm_handover.perception.color_detector import (
     ColorDetector,
     shaft_ratios_from_specs,
 )
-from fsm_handover.perception.dataset import PARK_XYZ_M, SceneGenerator
+from fsm_handover.perception.dataset import PARK_XYZ_M
 from fsm_handover.perception.detection import box_iou
 from fsm_handover.perception.synthetic_render import look_at
 from fsm_handover.sim_backends import scene_extras
 
 N_SCENES = 24
 SEED = 4242
-
-
-@pytest.fixture(scope="module")
-def gen():
-    g = SceneGenerator()
-    yield g
-    g.close()
 
 
 @pytest.fixture(scope="module")

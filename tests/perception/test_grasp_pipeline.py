@@ -9,7 +9,7 @@ from fsm_handover.frames import make_T
 from fsm_handover.perception import Detection, GraspEstimator, OracleDetector
 from fsm_handover.perception.calibration_scene import calibrate_giver_camera
 from fsm_handover.perception.color_detector import ColorDetector, ShaftFinding
-from fsm_handover.perception.dataset import PARK_XYZ_M, SceneGenerator
+from fsm_handover.perception.dataset import PARK_XYZ_M
 from fsm_handover.perception.evaluation import evaluate_grasps
 from fsm_handover.perception.grasp_pipeline import (
     GiverGraspPipeline,
@@ -21,13 +21,6 @@ from fsm_handover.sim_backends.assets import SHAFT_SPECS
 
 N_SCENES = 20
 SEED = 31337
-
-
-@pytest.fixture(scope="module")
-def gen():
-    g = SceneGenerator()
-    yield g
-    g.close()
 
 
 @pytest.fixture(scope="module")
