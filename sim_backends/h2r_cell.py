@@ -586,6 +586,12 @@ class H2RTruth:
         """Whether the human still holds the object."""
         return self._cell.grip_cid is not None
 
+    def object_weight_N(self) -> float:
+        """The object's weight in the simulator [N] (its mass there times gravity)."""
+        cell = self._cell
+        mass = p.getDynamicsInfo(cell.object_uid, -1, physicsClientId=cell.cid)[0]
+        return float(mass) * cell.cfg.gravity_mps2
+
     def object_box_px(self, camera: FixedCamera) -> np.ndarray | None:
         """Bounding box ``[x0, y0, x1, y1]`` [px] of the object's projection, or ``None``."""
         cell = self._cell

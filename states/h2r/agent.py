@@ -66,6 +66,32 @@ class ReachStatus:
 
 
 @dataclass(frozen=True)
+class ReachLeg:
+    """One leg of a reach for :meth:`ReceiverAgent.preview_reach`: the grip point to
+    ``p_goal_m`` (``None``: the goal itself) at ``speed_mps`` (``None``: cruise speed),
+    arrived when within ``tol_m`` [m] and aligned (axis and approach errors below
+    ``axis_tol_rad`` / ``approach_tol_rad``)."""
+
+    p_goal_m: np.ndarray | None
+    speed_mps: float | None
+    tol_m: float
+    axis_tol_rad: float = 0.08
+    approach_tol_rad: float = 0.12
+
+
+@dataclass(frozen=True)
+class ReachPreview:
+    """What a kinematic rollout of the reach predicts: ``ok`` (every leg arrived),
+    ``legs_done``, the last leg's remaining error ``err_m`` [m] and the rollout's length
+    ``t_s`` [s] of simulated motion."""
+
+    ok: bool
+    legs_done: int
+    err_m: float
+    t_s: float
+
+
+@dataclass(frozen=True)
 class HandStatus:
     """The hand: ``closing`` (a close was commanded), ``settled`` (its joints have stopped),
     ``speed_radps`` (largest joint speed)."""
@@ -94,6 +120,8 @@ class ReceiverIO(Protocol):
               speed_mps: float | None = None) -> None: ...
 
     def reach_status(self) -> ReachStatus: ...
+
+    def preview_reach(self, goal: ReachGoal, legs: list[ReachLeg]) -> ReachPreview: ...
 
     def grip_pose(self) -> np.ndarray: ...
 
@@ -216,6 +244,7 @@ class ReceiverAgent:
         self._hand_still_since: float | None = None
         self._hand_speed = 0.0
         self._wrench = np.zeros(6)
+        self._w_damp = 1e-4 * np.eye(6)
         self._load_f = 0.0
         self._load_bias = 0.0
         self.n_frames = 0
@@ -291,6 +320,40 @@ class ReceiverAgent:
             done = self.clock() >= self._joint[3] and speed < 0.05
             return ReachStatus("joint", 0.0, 0.0, float("inf"), done, False)
         return ReachStatus(self._mode, 0.0, 0.0, float("inf"), True, False)
+
+    def preview_reach(self, goal: ReachGoal, legs: list[ReachLeg], *, max_leg_s: float = 3.0,
+                      stall_s: float = 0.6) -> ReachPreview:
+        """Roll the reach QP out on the robot's own model, from the present reference, through
+        ``legs`` (nothing moves): the reference follows exactly these steps when the reach is
+        commanded, so a leg that stalls here (a joint limit, the posture window, a
+        constraint) stalls on the robot too. A leg fails when it makes less than 3 mm of
+        progress in ``stall_s`` [s] or takes longer than ``max_leg_s`` [s]."""
+        qp, dt = self.qp, self.qp.dt_s
+        e_max0 = qp.e_max
+        q = self.q_ref.copy()
+        t, err = 0.0, float("inf")
+        try:
+            for i, leg in enumerate(legs):
+                qp.e_max = self._e_max0 if leg.speed_mps is None else leg.speed_mps / qp.kp
+                best, best_t, t0 = float("inf"), t, t
+                while True:
+                    try:
+                        out = qp.step(q, goal, leg.p_goal_m)
+                    except SolverError:
+                        return ReachPreview(False, i, err, t)
+                    err = out.pos_err_m
+                    if (err < leg.tol_m and out.axis_err_rad < leg.axis_tol_rad
+                            and out.approach_err_rad < leg.approach_tol_rad):
+                        break
+                    if err + 0.05 * (out.axis_err_rad + out.approach_err_rad) < best - 0.003:
+                        best, best_t = err + 0.05 * (out.axis_err_rad + out.approach_err_rad), t
+                    elif t - best_t > stall_s or t - t0 > max_leg_s:
+                        return ReachPreview(False, i, err, t)
+                    q = q + out.dq_radps * dt
+                    t += dt
+        finally:
+            qp.e_max = e_max0
+        return ReachPreview(True, len(legs), err, t)
 
     def grip_pose(self) -> np.ndarray:
         """``T_base_grip`` from the measured joints (model forward kinematics)."""
@@ -416,11 +479,14 @@ class ReceiverAgent:
         cmd = self._imp.step(q, dq, self.q_ref, terms, self._dq_ref)
         self.robot.command_torque(cmd.tau_Nm)
         obs = self.observer.update(q, dq, js.tau_Nm, terms)
-        # force only (3 unknowns, 6 joint torques): least squares, well conditioned even
-        # where the full 6x6 Jacobian is nearly singular
-        Jp = terms.J_world[:3]
-        f = np.linalg.solve(Jp @ Jp.T + 1e-4 * np.eye(3), Jp @ obs.tau_ext_Nm)
-        self._wrench = np.concatenate([f, np.zeros(3)])
+        # the whole wrench at the grip frame (damped least squares): the object's weight
+        # acts off the grip point, and a force-only fit folds its moment into the force
+        # the whole wrench at the grip frame (damped least squares): the object's weight
+        # acts off the grip point, and a force-only fit would fold its moment into the force
+        J = terms.J_world
+        w = np.linalg.solve(J @ J.T + self._w_damp, J @ obs.tau_ext_Nm)
+        f = w[:3]
+        self._wrench = w
         a = min(1.0, self.dt_s / 0.03)
         self._load_f += a * (-float(f[2]) - self._load_f)
         # hand settling

@@ -47,13 +47,23 @@ def front_approach(p_base_grasp_m: np.ndarray, u_base_axis: np.ndarray,
     wrist at these short distances (``c < 0``); the thumb points away from the human unless
     that puts the wrist below the object. An upright object is taken from the front with
     the fingers around it, a lying one from the front with the fingers hanging down."""
+    return front_approaches(p_base_grasp_m, u_base_axis, weights, n_angles, 1)[0]
+
+
+def front_approaches(p_base_grasp_m: np.ndarray, u_base_axis: np.ndarray,
+                     weights: tuple[float, ...] = (1.0, 1.0, 0.3, 2.0, 0.0),
+                     n_angles: int = 72, k: int = 6, min_sep_deg: float = 30.0
+                     ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The ``k`` best ``(n, u)`` of :func:`front_approach`'s score, best first, each hand roll
+    at least ``min_sep_deg`` away from those before it with the same thumb sign (fallbacks
+    for when the best one turns out out of the arm's reach)."""
     u0 = np.asarray(u_base_axis, dtype=float)
     p = np.asarray(p_base_grasp_m, dtype=float)
     r = np.array([p[0], p[1], 0.0])
     r = r / max(np.linalg.norm(r), 1e-9)
     a, b, c, d, e = weights
     t = np.cross([0.0, 0.0, 1.0], r)
-    best = None
+    cands = []
     for sgn in (1.0, -1.0):
         u = sgn * u0
         e1 = np.cross(u, [0.0, 0.0, 1.0]) if abs(u[2]) < 0.9 else np.cross(u, [1.0, 0.0, 0.0])
@@ -63,10 +73,16 @@ def front_approach(p_base_grasp_m: np.ndarray, u_base_axis: np.ndarray,
         N = np.cos(ang)[:, None] * e1 + np.sin(ang)[:, None] * e2
         F = np.cross(N, u)
         score = a * (N @ r) - b * F[:, 2] + c * (F @ r) + d * sgn - e * (F @ t) ** 2
-        k = int(np.argmax(score))
-        if best is None or score[k] > best[0]:
-            best = (float(score[k]), N[k] / np.linalg.norm(N[k]), u)
-    return best[1], best[2]
+        cands += [(float(score[i]), sgn, N[i] / np.linalg.norm(N[i]), u) for i in range(len(N))]
+    cands.sort(key=lambda x: -x[0])  # stable: ties keep the first thumb sign, lowest angle
+    cos_sep = float(np.cos(np.radians(min_sep_deg)))
+    picked: list[tuple[float, np.ndarray, np.ndarray]] = []
+    for _, sgn, n, u in cands:
+        if all(s != sgn or float(n @ m) < cos_sep for s, m, _ in picked):
+            picked.append((sgn, n, u))
+            if len(picked) >= k:
+                break
+    return [(n, u) for _, n, u in picked]
 
 
 def grasp_goal(est: ObjectEstimate, press_m: float = 0.004, mode: str = "side",
@@ -77,18 +93,26 @@ def grasp_goal(est: ObjectEstimate, press_m: float = 0.004, mode: str = "side",
     ``obj_extent_m``: (towards the top, towards the hand) extent of the object's axis from
     the grasp point [m], a capsule the arm links keep off (``None``: none); ``shift_m``: the
     grasp point moved this far [m] along the axis away from the human's hand."""
-    u = np.asarray(est.u_base_axis, dtype=float)
-    g0 = np.asarray(est.p_base_grasp_m, dtype=float) + shift_m * u
+    return grasp_goals(est, press_m, mode, obj_extent_m, shift_m, k=1)[0]
+
+
+def grasp_goals(est: ObjectEstimate, press_m: float = 0.004, mode: str = "side",
+                obj_extent_m: tuple[float, float] | None = None, shift_m: float = 0.0,
+                k: int = 6) -> list[ReachGoal]:
+    """:func:`grasp_goal` and, for ``mode="front"``, up to ``k - 1`` fallbacks with other hand
+    rolls (:func:`front_approaches`), best first."""
+    u_est = np.asarray(est.u_base_axis, dtype=float)
+    g0 = np.asarray(est.p_base_grasp_m, dtype=float) + shift_m * u_est
     if mode == "front":
-        n, u = front_approach(g0, u)
+        axes = front_approaches(g0, u_est, k=k)
     else:
-        n = approach_direction(g0, u)
-    p = g0 - n * (est.radius_m - press_m)
+        axes = [(approach_direction(g0, u_est), u_est)]
     seg = None
     if obj_extent_m is not None:
-        g, ua = np.asarray(est.p_base_grasp_m, dtype=float), np.asarray(est.u_base_axis, float)
-        seg = np.array([g + obj_extent_m[0] * ua, g - obj_extent_m[1] * ua])
-    return ReachGoal(p, u, n, est.p_base_hand_m, seg, float(est.radius_m))
+        g = np.asarray(est.p_base_grasp_m, dtype=float)
+        seg = np.array([g + obj_extent_m[0] * u_est, g - obj_extent_m[1] * u_est])
+    return [ReachGoal(g0 - n * (est.radius_m - press_m), u, n, est.p_base_hand_m, seg,
+                      float(est.radius_m)) for n, u in axes]
 
 
 def pre_grasp_point(goal: ReachGoal, pre_m: float) -> np.ndarray:

@@ -14,10 +14,13 @@ see :mod:`fsm_handover.rl` (``PolicyReach``).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from fsm_handover.states.h2r._base import H2RContext, H2RState
-from fsm_handover.states.h2r.geometry import grasp_goal, pre_grasp_point, reach_distance_m
+from fsm_handover.states.h2r.agent import ReachLeg
+from fsm_handover.states.h2r.geometry import grasp_goals, pre_grasp_point, reach_distance_m
 
 
 class Reach(H2RState):
@@ -32,7 +35,14 @@ class Reach(H2RState):
     the object's capsule along its axis from the grasp point (top, bottom) [m] that the arm
     keeps off (``None``: not used); ``entry_tol_m`` / ``pre_tol_m``: how close the via points
     must be reached [m]; ``entry_fingers``: how much of the entry offset lies along the
-    fingers (0: all along the approach direction); ``shift_m``: grasp point shift [m].
+    fingers (0: all along the approach direction); ``shift_m``: grasp point shift [m];
+    ``candidates``: how many hand rolls about the object's axis are considered, best scored
+    first (:func:`~.geometry.grasp_goals`): the first whose kinematic rollout on the robot's
+    model (:meth:`~.agent.ReceiverAgent.preview_reach`, the last leg to within
+    ``preview_tol_m``) arrives is taken, so a goal the arm cannot reach within its joint
+    limits, posture window and margins is never started; if none arrives, the candidates are
+    tried again with the arm allowed ``relaxed_obj_margin_m`` [m] to the object's capsule
+    (``None``: no second pass), and if still none does, the one that got farthest is taken.
     """
 
     outcomes = ("reached", "unreachable", "wrong_contact")
@@ -45,7 +55,9 @@ class Reach(H2RState):
                  approach: str = "front",
                  obj_extent_m: tuple[float, float] | None = (0.12, 0.18),
                  entry_tol_m: float = 0.03, pre_tol_m: float = 0.012,
-                 entry_fingers: float = 0.0, shift_m: float = 0.03) -> None:
+                 entry_fingers: float = 0.0, shift_m: float = 0.03,
+                 candidates: int = 6, relaxed_obj_margin_m: float | None = 0.0,
+                 preview_tol_m: float = 0.010) -> None:
         super().__init__(name, timeout_s=timeout_s)
         self.pre_m, self.approach_speed_mps, self.press_m = pre_m, approach_speed_mps, press_m
         self.entry_back_m = entry_back_m
@@ -54,6 +66,9 @@ class Reach(H2RState):
         self.entry_tol_m, self.pre_tol_m = float(entry_tol_m), float(pre_tol_m)
         self.entry_fingers = float(entry_fingers)
         self.shift_m = float(shift_m)
+        self.candidates = max(1, int(candidates))
+        self.relaxed_obj_margin_m = relaxed_obj_margin_m
+        self.preview_tol_m = float(preview_tol_m)
         self.min_reach_m, self.max_reach_m = min_reach_m, max_reach_m
         self.stall_s, self.touch_tol_m = stall_s, touch_tol_m
         self._phase = "pre"
@@ -64,19 +79,50 @@ class Reach(H2RState):
     def on_enter(self, ctx: H2RContext) -> None:
         est = ctx.blackboard.get("estimate") or ctx.io.latest
         ctx.io.perception_on(False)
-        self._goal = None if est is None else grasp_goal(
-            est, self.press_m, self.approach, self.obj_extent_m, self.shift_m)
+        self._goal = None
         self._phase = "entry"
         self._best, self._best_t = float("inf"), ctx.t_s
-        if self._goal is not None:
-            d = reach_distance_m(self._goal.p_base_grip_m)
-            if self.min_reach_m <= d <= self.max_reach_m:
-                ctx.io.zero_load()
-                ctx.io.reach(self._goal, self._entry_point())
-                ctx.blackboard["goal"] = self._goal
+        if est is None:
+            return
+        goals = grasp_goals(est, self.press_m, self.approach, self.obj_extent_m, self.shift_m,
+                            k=self.candidates)
+        goals = [g for g in goals
+                 if self.min_reach_m <= reach_distance_m(g.p_base_grip_m) <= self.max_reach_m]
+        if not goals:
+            return
+        self._goal = self._choose(ctx, goals)
+        ctx.io.zero_load()
+        ctx.io.reach(self._goal, self._entry_point(self._goal))
+        ctx.blackboard["goal"] = self._goal
 
-    def _entry_point(self):
-        g = self._goal
+    def _legs(self, goal) -> list[ReachLeg]:
+        return [ReachLeg(self._entry_point(goal), None, self.entry_tol_m),
+                ReachLeg(pre_grasp_point(goal, self.pre_m), None, self.pre_tol_m),
+                ReachLeg(None, self.approach_speed_mps, self.preview_tol_m)]
+
+    def _choose(self, ctx: H2RContext, goals: list):
+        """The first goal whose rollout arrives (nominal margins, then relaxed ones); else
+        the one that got farthest."""
+        if len(goals) == 1 and self.relaxed_obj_margin_m is None:
+            return goals[0]
+        passes = [goals]
+        if self.relaxed_obj_margin_m is not None and goals[0].p_base_obj_seg_m is not None:
+            passes.append([replace(g, obj_margin_m=self.relaxed_obj_margin_m) for g in goals])
+        best, best_key, tried = goals[0], None, 0
+        for cands in passes:
+            for g in cands:
+                prev = ctx.io.preview_reach(g, self._legs(g))
+                tried += 1
+                if prev.ok:
+                    ctx.blackboard["reach_candidates_tried"] = tried
+                    return g
+                key = (prev.legs_done, -prev.err_m)
+                if best_key is None or key > best_key:
+                    best, best_key = g, key
+        ctx.blackboard["reach_candidates_tried"] = tried
+        return best
+
+    def _entry_point(self, g):
         fingers = np.cross(g.n_base_approach, g.u_base_axis)
         c = self.entry_fingers
         d = c * fingers + np.sqrt(max(1.0 - c * c, 0.0)) * g.n_base_approach

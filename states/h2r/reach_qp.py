@@ -77,7 +77,8 @@ class ReachGoal:
     direction (unit, (3,), perpendicular to the axis), the palm normal at the goal;
     ``p_base_human_m``: points of the perceived human hand [m] (k, 3) (may be empty);
     ``p_base_obj_seg_m``: the object's axis segment [m] (2, 3) or ``None``, with
-    ``obj_radius_m`` [m]: a capsule the arm links (not the hand) are kept off.
+    ``obj_radius_m`` [m]: a capsule the arm links (not the hand) are kept off, by
+    ``obj_margin_m`` [m] (``None``: the QP's ``obj_margin_m``).
     """
 
     p_base_grip_m: np.ndarray
@@ -86,6 +87,7 @@ class ReachGoal:
     p_base_human_m: np.ndarray
     p_base_obj_seg_m: np.ndarray | None = None
     obj_radius_m: float = 0.0
+    obj_margin_m: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("p_base_grip_m", "u_base_axis", "n_base_approach"):
@@ -101,6 +103,10 @@ class ReachGoal:
         if abs(float(self.u_base_axis @ self.n_base_approach)) > 1e-6:
             raise ConfigError("n_base_approach must be perpendicular to u_base_axis",
                               key="n_base_approach")
+        if self.obj_margin_m is not None and not (float(self.obj_margin_m) >= 0.0
+                                                  and np.isfinite(self.obj_margin_m)):
+            raise ConfigError(f"expected a margin >= 0 [m], got {self.obj_margin_m!r}",
+                              key="obj_margin_m")
         h = np.array(self.p_base_human_m, dtype=float).reshape(-1, 3)
         h.flags.writeable = False
         object.__setattr__(self, "p_base_human_m", h)
@@ -315,6 +321,7 @@ class ReachQP:
         lb = np.minimum(np.maximum(-self._dq_max, (self._q_lo - q) / self.dt_s), 0.0)
         ub = np.maximum(np.minimum(self._dq_max, (self._q_hi - q) / self.dt_s), 0.0)
         G_rows, h_rows = [], []
+        obj_margin = self.obj_margin_m if goal.obj_margin_m is None else goal.obj_margin_m
         clearance = float("inf")
         H = goal.p_base_human_m
         if H.shape[0]:
@@ -357,7 +364,7 @@ class ReachQP:
                     di = dist - r - goal.obj_radius_m
                     if di < self.activation_m and dist > 1e-9:
                         G_rows.append(-((diff / dist) @ Ji))
-                        h_rows.append(max(self.k_d * (di - self.obj_margin_m), 0.0))
+                        h_rows.append(max(self.k_d * (di - obj_margin), 0.0))
                 if H.shape[0]:  # the human's hand
                     dh = pt[None, :] - H
                     dd = np.sqrt((dh * dh).sum(axis=1))
@@ -381,7 +388,7 @@ class ReachQP:
                 if di < self.activation_m and dist > 1e-9:
                     Ji = pin.getFrameJacobian(pm, d, fid, _LWA)[:3]
                     G_rows.append(-((diff / dist) @ Ji))
-                    h_rows.append(max(self.k_d * (di - self.obj_margin_m), 0.0))
+                    h_rows.append(max(self.k_d * (di - obj_margin), 0.0))
         G = np.array(G_rows) if G_rows else None
         h = np.array(h_rows) if h_rows else None
         dq, detail = self._solve(P, c, G, h, lb, ub)

@@ -28,13 +28,33 @@ def test_same_seed_same_trace(tmp_path):
     assert read_trace(tmp_path / "a" / "trace.jsonl") == read_trace(tmp_path / "b" / "trace.jsonl")
 
 
-@pytest.mark.slow
-def test_tilt_sweep_meets_the_targets(tmp_path):
-    """5 trials per tilt: >= 90 % success each, no human contact, median grasp time <= 5 s."""
-    s = run_h2r_sweep(EXAMPLE, [], "tilt_deg=0,30,60,90,random", 5, 2, 0, tmp_path,
-                      progress=False)
+def test_load_felt_at_release_is_the_objects_weight():
+    """The load the receiver's observer feels when it decides the human has let go matches
+    the simulator's object weight within 10 % (a lying bottle, held off its grip point)."""
+    res = run_h2r_episode(load_h2r_scenario(EXAMPLE, ["tilt_deg=90"]), 213907198)
+    assert res["success"], res
+    w = res["object_weight_N"]
+    assert w > 2.0
+    assert abs(res["load_at_release_N"] - w) <= 0.1 * w, res
+
+
+def check_sweep(s: dict) -> None:
     for g in s["groups"]:
         assert g["success_rate"] >= 0.9, g
         assert g["human_contact_trials"] == 0, g
         assert g["time_to_grasp_s"] is not None, g
         assert g["time_to_grasp_s"] <= 5.0, g
+
+
+def test_short_tilt_sweep_meets_the_targets(tmp_path):
+    """5 trials per tilt (CI): >= 90 % success each, no human contact, median grasp time
+    <= 5 s of simulated time."""
+    check_sweep(run_h2r_sweep(EXAMPLE, [], "tilt_deg=0,30,60,90,random", 5, 2, 0, tmp_path,
+                              progress=False))
+
+
+@pytest.mark.slow
+def test_tilt_sweep_meets_the_targets(tmp_path):
+    """The original protocol, 100 trials per tilt (slow: about 35 min on 2 cores)."""
+    check_sweep(run_h2r_sweep(EXAMPLE, [], "tilt_deg=0,30,60,90,random", 100, 2, 0, tmp_path,
+                              progress=False))

@@ -7,7 +7,7 @@ import pytest
 
 from fsm_handover.sim_backends.h2r_cell import TactileReading
 from fsm_handover.states.h2r._base import H2RContext
-from fsm_handover.states.h2r.agent import HandStatus, ReachStatus
+from fsm_handover.states.h2r.agent import HandStatus, ReachPreview, ReachStatus
 from fsm_handover.states.h2r.machine import TRANSITIONS, build_receiver_machine
 from fsm_handover.states.h2r.tracker import ObjectEstimate
 
@@ -44,6 +44,10 @@ class ScriptedIO:
 
     def reach_status(self):
         return self.status
+
+    def preview_reach(self, goal, legs):
+        self.calls.append("preview")
+        return ReachPreview(True, len(legs), 0.0, 1.0)
 
     def grip_pose(self):
         return np.eye(4)
