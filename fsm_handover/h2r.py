@@ -45,6 +45,14 @@ REACH_Q_WINDOW_RAD = ((-2.9, -0.2), (-3.0, 0.0), (0.2, 2.9), (None, None), (None
                       (None, None))
 
 
+def mount_capsule(height_m: float) -> tuple[tuple[tuple[float, ...], ...], float]:
+    """The robot's own mount in its base frame: the pedestal from the floor up to the base,
+    as ``((p0, p1), radius)`` [m] (what the robot knows of where it stands)."""
+    from fsm_handover.sim_backends.h2r_assets import PEDESTAL_RADIUS_M
+
+    return ((0.0, 0.0, -float(height_m)), (0.0, 0.0, 0.0)), PEDESTAL_RADIUS_M
+
+
 # ---------------------------------------------------------------------------- schema
 @dataclass(frozen=True)
 class SpawnCfg:
@@ -271,7 +279,8 @@ def build_receiver(sc: HumanToRobotScenario, cell, seed: int):
         cell.robot, str(cell.assets.robot_urdf), _detector(sc, cell, seed), lambda: cell.t_s,
         dt_s=sc.backend_dt_s, ik_every=sc.control.ik_every, q_home_rad=sc.control.q_home_rad,
         gains=ArmGains(compliant_scale=sc.control.compliant_scale),
-        reach_qp_kwargs={"margin_m": sc.control.margin_m, "q_window_rad": REACH_Q_WINDOW_RAD},
+        reach_qp_kwargs={"margin_m": sc.control.margin_m, "q_window_rad": REACH_Q_WINDOW_RAD,
+                         "obstacles": (mount_capsule(cell.cfg.base_xyz_m[2]),)},
         hand_force_limit_Nm=sc.control.hand_force_limit_Nm,
     )
     st = sc.states

@@ -407,16 +407,20 @@ def floor_urdf_text() -> str:
     )
 
 
-def pedestal_urdf_text(height_m: float) -> str:
+PEDESTAL_RADIUS_M = 0.08
+
+
+def pedestal_urdf_text(height_m: float, radius_m: float = PEDESTAL_RADIUS_M) -> str:
     """A static pedestal cylinder under the robot base (top at z = 0 of its frame)."""
     return (
         '<?xml version="1.0"?>\n<robot name="pedestal"><link name="pedestal">'
         + _inertial(0.0)
-        + f'<visual><origin xyz="0 0 {_f(-height_m / 2)}"/><geometry><cylinder radius="0.08" '
+        + f'<visual><origin xyz="0 0 {_f(-height_m / 2)}"/><geometry>'
+        f'<cylinder radius="{_f(radius_m)}" '
         f'length="{_f(height_m)}"/></geometry>'
         + _material("ped_mat", (0.35, 0.35, 0.38, 1.0))
         + f'</visual><collision><origin xyz="0 0 {_f(-height_m / 2)}"/><geometry>'
-        f'<cylinder radius="0.08" length="{_f(height_m)}"/></geometry></collision>'
+        f'<cylinder radius="{_f(radius_m)}" length="{_f(height_m)}"/></geometry></collision>'
         "</link></robot>\n"
     )
 

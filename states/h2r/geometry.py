@@ -98,9 +98,11 @@ def grasp_goal(est: ObjectEstimate, press_m: float = 0.004, mode: str = "side",
 
 def grasp_goals(est: ObjectEstimate, press_m: float = 0.004, mode: str = "side",
                 obj_extent_m: tuple[float, float] | None = None, shift_m: float = 0.0,
-                k: int = 6) -> list[ReachGoal]:
+                k: int = 6, finger_shift_m: float = 0.0) -> list[ReachGoal]:
     """:func:`grasp_goal` and, for ``mode="front"``, up to ``k - 1`` fallbacks with other hand
-    rolls (:func:`front_approaches`), best first."""
+    rolls (:func:`front_approaches`), best first; ``finger_shift_m``: the grip point's goal
+    moved this far [m] along the fingers (``n x u``), i.e. the object held that much nearer
+    the fingertips."""
     u_est = np.asarray(est.u_base_axis, dtype=float)
     g0 = np.asarray(est.p_base_grasp_m, dtype=float) + shift_m * u_est
     if mode == "front":
@@ -111,8 +113,8 @@ def grasp_goals(est: ObjectEstimate, press_m: float = 0.004, mode: str = "side",
     if obj_extent_m is not None:
         g = np.asarray(est.p_base_grasp_m, dtype=float)
         seg = np.array([g + obj_extent_m[0] * u_est, g - obj_extent_m[1] * u_est])
-    return [ReachGoal(g0 - n * (est.radius_m - press_m), u, n, est.p_base_hand_m, seg,
-                      float(est.radius_m)) for n, u in axes]
+    return [ReachGoal(g0 - n * (est.radius_m - press_m) - finger_shift_m * np.cross(n, u), u, n,
+                      est.p_base_hand_m, seg, float(est.radius_m)) for n, u in axes]
 
 
 def pre_grasp_point(goal: ReachGoal, pre_m: float) -> np.ndarray:

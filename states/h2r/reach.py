@@ -24,7 +24,8 @@ from fsm_handover.states.h2r.geometry import grasp_goals, pre_grasp_point, reach
 
 
 class Reach(H2RState):
-    """Outcomes: ``reached`` (at the goal, or grip pad touching near it), ``unreachable``
+    """Outcomes: ``reached`` (at the goal, or grip pad touching near it, or the last leg
+    stalled within ``preview_tol_m`` of it, aligned), ``unreachable``
     (outside the workspace, QP failure, or no progress), ``wrong_contact`` (an arm link or a
     hand part other than the palm touched something), ``timeout``.
 
@@ -37,12 +38,14 @@ class Reach(H2RState):
     must be reached [m]; ``entry_fingers``: how much of the entry offset lies along the
     fingers (0: all along the approach direction); ``shift_m``: grasp point shift [m];
     ``candidates``: how many hand rolls about the object's axis are considered, best scored
-    first (:func:`~.geometry.grasp_goals`): the first whose kinematic rollout on the robot's
+    first (:func:`~.geometry.grasp_goals`), with the goal moved ``finger_shift_m`` [m] along
+    the fingers (so the closing fingers do not pull the object back onto the wrist's flange)
+    and then, as fallbacks, without it: the first whose kinematic rollout on the robot's
     model (:meth:`~.agent.ReceiverAgent.preview_reach`, the last leg to within
     ``preview_tol_m``) arrives is taken, so a goal the arm cannot reach within its joint
     limits, posture window and margins is never started; if none arrives, the candidates are
     tried again with the arm allowed ``relaxed_obj_margin_m`` [m] to the object's capsule
-    (``None``: no second pass), and if still none does, the one that got farthest is taken.
+    (``None``: no such pass), and if still none does, the one that got farthest is taken.
     """
 
     outcomes = ("reached", "unreachable", "wrong_contact")
@@ -57,7 +60,7 @@ class Reach(H2RState):
                  entry_tol_m: float = 0.03, pre_tol_m: float = 0.012,
                  entry_fingers: float = 0.0, shift_m: float = 0.03,
                  candidates: int = 6, relaxed_obj_margin_m: float | None = 0.0,
-                 preview_tol_m: float = 0.010) -> None:
+                 preview_tol_m: float = 0.010, finger_shift_m: float = 0.01) -> None:
         super().__init__(name, timeout_s=timeout_s)
         self.pre_m, self.approach_speed_mps, self.press_m = pre_m, approach_speed_mps, press_m
         self.entry_back_m = entry_back_m
@@ -69,6 +72,7 @@ class Reach(H2RState):
         self.candidates = max(1, int(candidates))
         self.relaxed_obj_margin_m = relaxed_obj_margin_m
         self.preview_tol_m = float(preview_tol_m)
+        self.finger_shift_m = float(finger_shift_m)
         self.min_reach_m, self.max_reach_m = min_reach_m, max_reach_m
         self.stall_s, self.touch_tol_m = stall_s, touch_tol_m
         self._phase = "pre"
@@ -84,31 +88,42 @@ class Reach(H2RState):
         self._best, self._best_t = float("inf"), ctx.t_s
         if est is None:
             return
-        goals = grasp_goals(est, self.press_m, self.approach, self.obj_extent_m, self.shift_m,
-                            k=self.candidates)
-        goals = [g for g in goals
-                 if self.min_reach_m <= reach_distance_m(g.p_base_grip_m) <= self.max_reach_m]
-        if not goals:
+        passes = self._passes(est)
+        if not passes:
             return
-        self._goal = self._choose(ctx, goals)
+        self._goal = self._choose(ctx, passes)
         ctx.io.zero_load()
         ctx.io.reach(self._goal, self._entry_point(self._goal))
         ctx.blackboard["goal"] = self._goal
+
+    def _passes(self, est) -> list[list]:
+        """Candidate goals in the order they are tried: the ranked hand rolls with the
+        finger shift, then without it (it costs reach), then those with the relaxed object
+        margin. Goals outside the workspace test are left out."""
+        def ranked(finger_shift_m: float) -> list:
+            goals = grasp_goals(est, self.press_m, self.approach, self.obj_extent_m,
+                                self.shift_m, k=self.candidates, finger_shift_m=finger_shift_m)
+            return [g for g in goals if
+                    self.min_reach_m <= reach_distance_m(g.p_base_grip_m) <= self.max_reach_m]
+
+        passes = [ranked(self.finger_shift_m)]
+        if self.finger_shift_m:
+            passes.append(ranked(0.0))
+        last = passes[-1]
+        if self.relaxed_obj_margin_m is not None and last and last[0].p_base_obj_seg_m is not None:
+            passes.append([replace(g, obj_margin_m=self.relaxed_obj_margin_m) for g in last])
+        return [ps for ps in passes if ps]
 
     def _legs(self, goal) -> list[ReachLeg]:
         return [ReachLeg(self._entry_point(goal), None, self.entry_tol_m),
                 ReachLeg(pre_grasp_point(goal, self.pre_m), None, self.pre_tol_m),
                 ReachLeg(None, self.approach_speed_mps, self.preview_tol_m)]
 
-    def _choose(self, ctx: H2RContext, goals: list):
-        """The first goal whose rollout arrives (nominal margins, then relaxed ones); else
-        the one that got farthest."""
-        if len(goals) == 1 and self.relaxed_obj_margin_m is None:
-            return goals[0]
-        passes = [goals]
-        if self.relaxed_obj_margin_m is not None and goals[0].p_base_obj_seg_m is not None:
-            passes.append([replace(g, obj_margin_m=self.relaxed_obj_margin_m) for g in goals])
-        best, best_key, tried = goals[0], None, 0
+    def _choose(self, ctx: H2RContext, passes: list[list]):
+        """The first goal whose rollout arrives; else the one that got farthest."""
+        if len(passes) == 1 and len(passes[0]) == 1:
+            return passes[0][0]
+        best, best_key, tried = passes[0][0], None, 0
         for cands in passes:
             for g in cands:
                 prev = ctx.io.preview_reach(g, self._legs(g))
@@ -145,6 +160,10 @@ class Reach(H2RState):
         if err < self._best - 0.003:
             self._best, self._best_t = err, ctx.t_s
         elif ctx.t_s - self._best_t > self.stall_s:
+            if (self._phase == "approach" and st.pos_err_m < self.preview_tol_m
+                    and st.axis_err_rad < 0.08 and st.approach_err_rad < 0.12):
+                ctx.blackboard["reach_touch"] = False  # close enough: the fingers close it
+                return "reached"
             return "unreachable"
         aligned = st.axis_err_rad < 0.08 and st.approach_err_rad < 0.12
         if self._phase == "entry":

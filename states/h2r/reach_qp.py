@@ -78,7 +78,8 @@ class ReachGoal:
     ``p_base_human_m``: points of the perceived human hand [m] (k, 3) (may be empty);
     ``p_base_obj_seg_m``: the object's axis segment [m] (2, 3) or ``None``, with
     ``obj_radius_m`` [m]: a capsule the arm links (not the hand) are kept off, by
-    ``obj_margin_m`` [m] (``None``: the QP's ``obj_margin_m``).
+    ``obj_margin_m`` [m] (also the margin to the QP's fixed obstacles; ``None``: the QP's
+    ``obj_margin_m``).
     """
 
     p_base_grip_m: np.ndarray
@@ -161,6 +162,8 @@ class ReachQP:
             object's capsule (and ``margin_m`` off the human's hand).
         q_window_rad: per joint ``(lo, hi)`` [rad] (``None`` = the URDF limit) narrowing the
             joint range (keeps the arm in one posture family, e.g. elbow up).
+        obstacles: fixed capsules ``((p0, p1), radius)`` in the base frame [m] (the robot's
+            own mount) that the arm points keep ``obj_margin_m`` off.
         damper_gain_per_s: ``k_d`` [1/s]; activation_m: constraints only within this
             distance [m]; avoid_points: frame -> sphere radius [m].
         solver: a qpsolvers solver name.
@@ -189,6 +192,7 @@ class ReachQP:
         arm_points: dict[tuple[str, str, float], float] | None = None,
         obj_margin_m: float = 0.015,
         q_window_rad: tuple | None = None,
+        obstacles: tuple = (),
         solver: str = "daqp",
     ) -> None:
         if solver not in qpsolvers.available_solvers:
@@ -238,6 +242,20 @@ class ReachQP:
         self._arm = [(self._pm.getFrameId(a), self._pm.getFrameId(b), float(f), float(r))
                      for (a, b, f), r in arm.items()]
         self.obj_margin_m = float(obj_margin_m)
+        self._obstacles = []
+        for item in obstacles:
+            try:
+                seg_o, r_o = item
+                seg_o = np.array(seg_o, dtype=float).reshape(2, 3)
+                r_o = float(r_o)
+            except (TypeError, ValueError) as exc:
+                raise ConfigError(f"an obstacle is ((p0, p1), radius) [m], got {item!r}",
+                                  key="obstacles") from exc
+            if not (np.all(np.isfinite(seg_o)) and r_o >= 0.0):
+                raise ConfigError(f"an obstacle needs finite points and a radius >= 0, got "
+                                  f"{item!r}", key="obstacles")
+            ab_o = seg_o[1] - seg_o[0]
+            self._obstacles.append((seg_o[0], ab_o, float(ab_o @ ab_o), r_o))
         self._I3 = np.eye(3)
         self._fid = self._pm.getFrameId(model.ee_frame)
         self.solver = solver
@@ -340,7 +358,7 @@ class ReachQP:
                 G_rows.append(-(nvec @ Ji))
                 h_rows.append(max(self.k_d * (float(di[i]) - self.margin_m), 0.0))
         seg = goal.p_base_obj_seg_m
-        if (seg is not None or H.shape[0]) and self._arm:
+        if (seg is not None or H.shape[0] or self._obstacles) and self._arm:
             if seg is not None:
                 a0, ab = seg[0], seg[1] - seg[0]
                 L2 = float(ab @ ab)
@@ -362,6 +380,14 @@ class ReachQP:
                     diff = pt - (a0 + s_ * ab)
                     dist = float(np.sqrt(diff @ diff))
                     di = dist - r - goal.obj_radius_m
+                    if di < self.activation_m and dist > 1e-9:
+                        G_rows.append(-((diff / dist) @ Ji))
+                        h_rows.append(max(self.k_d * (di - obj_margin), 0.0))
+                for o0, oab, oL2, o_r in self._obstacles:  # fixed obstacles (the mount)
+                    s_ = min(max(float((pt - o0) @ oab) / oL2, 0.0), 1.0) if oL2 > 0 else 0.0
+                    diff = pt - (o0 + s_ * oab)
+                    dist = float(np.sqrt(diff @ diff))
+                    di = dist - r - o_r
                     if di < self.activation_m and dist > 1e-9:
                         G_rows.append(-((diff / dist) @ Ji))
                         h_rows.append(max(self.k_d * (di - obj_margin), 0.0))

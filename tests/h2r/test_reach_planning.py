@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
+from fsm_handover.errors import ConfigError
 from fsm_handover.h2r import _cell_config, build_receiver, load_h2r_scenario, sample_presentation
-from fsm_handover.sim_backends.h2r_cell import H2RCell
+from fsm_handover.sim_backends.h2r_cell import H2RCell, TactileReading
 from fsm_handover.states.h2r._base import H2RContext
-from fsm_handover.states.h2r.agent import ReachLeg, ReachPreview
+from fsm_handover.states.h2r.agent import ReachLeg, ReachPreview, ReachStatus
 from fsm_handover.states.h2r.geometry import front_approach, front_approaches
 from fsm_handover.states.h2r.reach import Reach
 from fsm_handover.states.h2r.reach_qp import ReachGoal
@@ -121,27 +122,105 @@ def _estimate():
                           np.zeros((0, 3)), 100)
 
 
-@pytest.mark.parametrize("n_bad", [0, 2, 8, 20])
+@pytest.mark.parametrize("n_bad", [0, 2, 8, 14, 20])
 def test_reach_takes_the_first_candidate_whose_rollout_arrives(n_bad):
-    """Reach asks for previews in rank order, then again with the relaxed object margin,
-    and commands the first that arrives; when none does it takes the one that got through
-    the most legs."""
+    """Reach asks for previews in rank order (with the finger shift, then without it, then
+    with the relaxed object margin) and commands the first that arrives; when none does it
+    takes the one that got through the most legs."""
     io = _PreviewIO(n_bad)
     ctx = H2RContext(io=io)
     ctx.blackboard["estimate"] = _estimate()
-    state = Reach(candidates=6, relaxed_obj_margin_m=0.0)
+    state = Reach(candidates=6, relaxed_obj_margin_m=0.0, finger_shift_m=0.01)
     state.on_enter(ctx)
     asked = io.asked
-    assert [g.obj_margin_m for g in asked] == ([None] * 6 + [0.0] * 6)[:len(asked)]
-    for a, b in zip(asked[:6], asked[6:], strict=False):  # the same goals, relaxed
-        np.testing.assert_array_equal(a.p_base_grip_m, b.p_base_grip_m)
+    assert [g.obj_margin_m for g in asked] == ([None] * 12 + [0.0] * 6)[:len(asked)]
+    for a, b, c in zip(asked[:6], asked[6:12], asked[12:], strict=False):
+        # the same hand roll; shifted 1 cm along the fingers, then not, then relaxed
         np.testing.assert_array_equal(a.n_base_approach, b.n_base_approach)
-    if n_bad < 12:
+        fingers = np.cross(a.n_base_approach, a.u_base_axis)
+        np.testing.assert_allclose(b.p_base_grip_m - a.p_base_grip_m, 0.01 * fingers,
+                                   atol=1e-12)
+        np.testing.assert_array_equal(b.p_base_grip_m, c.p_base_grip_m)
+    if n_bad < 18:
         assert len(asked) == n_bad + 1
         assert io.reached is asked[-1]
     else:
-        assert len(asked) == 12
-        legs = [(i + 1) % 3 for i in range(12)]
+        assert len(asked) == 18
+        legs = [(i + 1) % 3 for i in range(18)]
         assert io.reached is asked[int(np.argmax(legs))]
     assert ctx.blackboard["goal"] is io.reached
     assert ctx.blackboard["reach_candidates_tried"] == len(asked)
+
+
+class _StallIO(_PreviewIO):
+    """Previews arrive; then the reach stays ``err_m`` short of the goal, aligned, untouched."""
+
+    def __init__(self, err_m):
+        super().__init__(0)
+        self.err_m = err_m
+
+    def reach_status(self):
+        return ReachStatus("reach", self.err_m, 0.01, 1.0, False, False, 0.01)
+
+    def tactile(self):
+        return TactileReading(0.0, (), False, False, False, False, 0)
+
+
+@pytest.mark.parametrize(("err_m", "outcome"), [(0.007, "reached"), (0.02, "unreachable")])
+def test_a_stalled_last_leg_close_to_the_goal_grasps(err_m, outcome):
+    """When the straight last leg stalls within preview_tol_m of the goal (aligned), the hand
+    is close enough for the fingers: reached; farther off it is unreachable."""
+    io = _StallIO(err_m)
+    ctx = H2RContext(io=io)
+    ctx.blackboard["estimate"] = _estimate()
+    state = Reach(candidates=6, stall_s=0.5, preview_tol_m=0.010)
+    state.on_enter(ctx)
+    state._phase = "approach"  # the two via points are behind it
+    out = None
+    for k in range(200):
+        ctx.t_s = 0.01 * k
+        out = state.step(ctx)
+        if out:
+            break
+    assert out == outcome
+    assert ctx.t_s >= 0.5
+
+
+def test_arm_keeps_off_a_fixed_obstacle(agent):
+    """A capsule put across the forearm's unconstrained path (as the robot's mount is given
+    to the QP) is never approached closer than the margin along the constrained rollout."""
+    import pinocchio as pin
+
+    from fsm_handover.states.h2r.reach_qp import ReachQP
+
+    pm = agent.model.pin_model
+    data = pm.createData()
+    fa, fb = pm.getFrameId("forearm_link"), pm.getFrameId("wrist_1_link")
+
+    def forearm_mid(q):
+        pin.framesForwardKinematics(pm, data, q)
+        return 0.5 * (data.oMf[fa].translation + data.oMf[fb].translation)
+
+    q0 = agent.q_ref.copy()
+    goal = _goal_at(agent, q0 + np.array([0.3, 0.25, -0.3, 0.2, 0.25, 0.4]))
+    free = ReachQP(agent.model, agent.qp.dt_s, q_posture=agent.q_home)
+    q, path = q0.copy(), []
+    for _ in range(400):
+        q = q + free.step(q, goal).dq_radps * free.dt_s
+        path.append(forearm_mid(q))
+    mid = path[len(path) // 2]
+    seg = np.array([mid - [0.0, 0.0, 0.1], mid + [0.0, 0.0, 0.1]])
+    r_obs, r_pt = 0.02, 0.04  # the forearm points' spheres are 4 cm
+    qp = ReachQP(agent.model, agent.qp.dt_s, q_posture=agent.q_home, obstacles=((seg, r_obs),))
+    d_start = None
+    q = q0.copy()
+    for _ in range(400):
+        q = q + qp.step(q, goal).dq_radps * qp.dt_s
+        p_mid = forearm_mid(q)
+        ab = seg[1] - seg[0]
+        s = np.clip((p_mid - seg[0]) @ ab / (ab @ ab), 0.0, 1.0)
+        d = np.linalg.norm(p_mid - (seg[0] + s * ab)) - r_obs - r_pt
+        d_start = d if d_start is None else d_start
+        assert d >= min(qp.obj_margin_m, d_start) - 2e-3
+    with pytest.raises(ConfigError):
+        ReachQP(agent.model, obstacles=(((0.0, 0.0, 0.0), 0.1),))
