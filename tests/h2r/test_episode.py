@@ -55,6 +55,6 @@ def test_short_tilt_sweep_meets_the_targets(tmp_path):
 
 @pytest.mark.slow
 def test_tilt_sweep_meets_the_targets(tmp_path):
-    """The original protocol, 100 trials per tilt (slow: about 35 min on 2 cores)."""
+    """The original protocol, 100 trials per tilt (slow: about 27 min on 2 cores)."""
     check_sweep(run_h2r_sweep(EXAMPLE, [], "tilt_deg=0,30,60,90,random", 100, 2, 0, tmp_path,
                               progress=False))
