@@ -400,7 +400,10 @@ def run_h2r_episode(scenario: HumanToRobotScenario, seed: int | None = None,
             "rho_m": pres.rho_m,
             "t_detected_s": t_det,
             "t_grasped_s": t_grasp,
-            "time_to_grasp_s": (t_grasp - t_det) if (t_det is not None and t_grasp) else None,
+            # both times are whole machine ticks: rounded so that a difference of 5.00 s is
+            # 5.0 and not 5.000000000000001
+            "time_to_grasp_s": (round(t_grasp - t_det, 6) if (t_det is not None and t_grasp)
+                                else None),
             "duration_s": cell.t_s,
             "human_contacts": sorted(human_contacts),
             "wrong_contacts": sorted(wrong_contacts),
