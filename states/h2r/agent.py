@@ -65,6 +65,20 @@ class ReachStatus:
     approach_err_rad: float = 0.0
 
 
+# a reach is aligned when the thumb is within ALIGN_AXIS_RAD of the object's axis and the
+# palm normal within ALIGN_APPROACH_RAD of the approach direction; it makes progress while
+# reach_progress_m drops by PROGRESS_STEP_M
+ALIGN_AXIS_RAD = 0.08
+ALIGN_APPROACH_RAD = 0.12
+PROGRESS_STEP_M = 0.003
+
+
+def reach_progress_m(pos_err_m: float, axis_err_rad: float, approach_err_rad: float) -> float:
+    """How far a reach is from its goal [m]: position error plus 5 cm per radian of the two
+    orientation errors (the measure by which Reach and its preview tell a stall)."""
+    return pos_err_m + 0.05 * (axis_err_rad + approach_err_rad)
+
+
 @dataclass(frozen=True)
 class ReachLeg:
     """One leg of a reach for :meth:`ReceiverAgent.preview_reach`: the grip point to
@@ -75,8 +89,8 @@ class ReachLeg:
     p_goal_m: np.ndarray | None
     speed_mps: float | None
     tol_m: float
-    axis_tol_rad: float = 0.08
-    approach_tol_rad: float = 0.12
+    axis_tol_rad: float = ALIGN_AXIS_RAD
+    approach_tol_rad: float = ALIGN_APPROACH_RAD
 
 
 @dataclass(frozen=True)
@@ -217,7 +231,11 @@ class ReceiverAgent:
             self.dt_s,
         )
         self._imp = self._imp_stiff
-        self.observer = MomentumObserver(observer_K_per_s, self.dt_s, 0.0, 0.0)
+        # no dead zone; the wrench through the damped pseudo-inverse of J^T at the grip frame:
+        # the object's weight acts off the grip point, and a force-only fit would fold its
+        # moment into the force
+        self.observer = MomentumObserver(observer_K_per_s, self.dt_s, 0.0, 0.0,
+                                         pinv_damping=0.01)
         self.detector = detector
         self.detector.setup()
         self.tracker = tracker if tracker is not None else ObjectTracker()
@@ -244,7 +262,6 @@ class ReceiverAgent:
         self._hand_still_since: float | None = None
         self._hand_speed = 0.0
         self._wrench = np.zeros(6)
-        self._w_damp = 1e-4 * np.eye(6)
         self._load_f = 0.0
         self._load_bias = 0.0
         self.n_frames = 0
@@ -345,8 +362,9 @@ class ReceiverAgent:
                     if (err < leg.tol_m and out.axis_err_rad < leg.axis_tol_rad
                             and out.approach_err_rad < leg.approach_tol_rad):
                         break
-                    if err + 0.05 * (out.axis_err_rad + out.approach_err_rad) < best - 0.003:
-                        best, best_t = err + 0.05 * (out.axis_err_rad + out.approach_err_rad), t
+                    progress = reach_progress_m(err, out.axis_err_rad, out.approach_err_rad)
+                    if progress < best - PROGRESS_STEP_M:
+                        best, best_t = progress, t
                     elif t - best_t > stall_s or t - t0 > max_leg_s:
                         return ReachPreview(False, i, err, t)
                     q = q + out.dq_radps * dt
@@ -479,14 +497,8 @@ class ReceiverAgent:
         cmd = self._imp.step(q, dq, self.q_ref, terms, self._dq_ref)
         self.robot.command_torque(cmd.tau_Nm)
         obs = self.observer.update(q, dq, js.tau_Nm, terms)
-        # the whole wrench at the grip frame (damped least squares): the object's weight
-        # acts off the grip point, and a force-only fit folds its moment into the force
-        # the whole wrench at the grip frame (damped least squares): the object's weight
-        # acts off the grip point, and a force-only fit would fold its moment into the force
-        J = terms.J_world
-        w = np.linalg.solve(J @ J.T + self._w_damp, J @ obs.tau_ext_Nm)
+        self._wrench = w = obs.wrench_base_raw
         f = w[:3]
-        self._wrench = w
         a = min(1.0, self.dt_s / 0.03)
         self._load_f += a * (-float(f[2]) - self._load_f)
         # hand settling

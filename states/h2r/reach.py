@@ -19,7 +19,13 @@ from dataclasses import replace
 import numpy as np
 
 from fsm_handover.states.h2r._base import H2RContext, H2RState
-from fsm_handover.states.h2r.agent import ReachLeg
+from fsm_handover.states.h2r.agent import (
+    ALIGN_APPROACH_RAD,
+    ALIGN_AXIS_RAD,
+    PROGRESS_STEP_M,
+    ReachLeg,
+    reach_progress_m,
+)
 from fsm_handover.states.h2r.geometry import grasp_goals, pre_grasp_point, reach_distance_m
 
 
@@ -156,16 +162,15 @@ class Reach(H2RState):
         st = io.reach_status()
         if st.failed:
             return "unreachable"
-        err = st.pos_err_m + 0.05 * (st.axis_err_rad + st.approach_err_rad)
-        if err < self._best - 0.003:
+        err = reach_progress_m(st.pos_err_m, st.axis_err_rad, st.approach_err_rad)
+        aligned = st.axis_err_rad < ALIGN_AXIS_RAD and st.approach_err_rad < ALIGN_APPROACH_RAD
+        if err < self._best - PROGRESS_STEP_M:
             self._best, self._best_t = err, ctx.t_s
         elif ctx.t_s - self._best_t > self.stall_s:
-            if (self._phase == "approach" and st.pos_err_m < self.preview_tol_m
-                    and st.axis_err_rad < 0.08 and st.approach_err_rad < 0.12):
+            if self._phase == "approach" and st.pos_err_m < self.preview_tol_m and aligned:
                 ctx.blackboard["reach_touch"] = False  # close enough: the fingers close it
                 return "reached"
             return "unreachable"
-        aligned = st.axis_err_rad < 0.08 and st.approach_err_rad < 0.12
         if self._phase == "entry":
             if st.pos_err_m < self.entry_tol_m and aligned:
                 self._phase = "pre"
