@@ -140,6 +140,15 @@ class ReachOutput:
     active: int
 
 
+def _off_segment(pt: np.ndarray, a0: np.ndarray, ab: np.ndarray, L2: float
+                 ) -> tuple[np.ndarray, float]:
+    """The vector from the nearest point of the segment ``a0 + s ab`` (``s`` in [0, 1],
+    ``L2 = |ab|^2``) to ``pt``, and its length [m]."""
+    s_ = 0.0 if L2 < 1e-12 else min(max(float((pt - a0) @ ab) / L2, 0.0), 1.0)
+    diff = pt - (a0 + s_ * ab)
+    return diff, float(np.sqrt(diff @ diff))
+
+
 def axis_error_rad(R_base_grip: np.ndarray, u_base_axis: np.ndarray) -> float:
     """Angle between the grip y axis and the object axis [rad] (0 = the paper's optimum)."""
     c = float(np.clip(R_base_grip[:, 1] @ np.asarray(u_base_axis, dtype=float), -1.0, 1.0))
@@ -339,6 +348,12 @@ class ReachQP:
         lb = np.minimum(np.maximum(-self._dq_max, (self._q_lo - q) / self.dt_s), 0.0)
         ub = np.maximum(np.minimum(self._dq_max, (self._q_hi - q) / self.dt_s), 0.0)
         G_rows, h_rows = [], []
+
+        def keep_off(normal: np.ndarray, Ji: np.ndarray, di: float, margin: float) -> None:
+            # the velocity damper: the distance di may shrink at most at k_d (di - margin)
+            G_rows.append(-(normal @ Ji))
+            h_rows.append(max(self.k_d * (di - margin), 0.0))
+
         obj_margin = self.obj_margin_m if goal.obj_margin_m is None else goal.obj_margin_m
         clearance = float("inf")
         H = goal.p_base_human_m
@@ -355,13 +370,12 @@ class ReachQP:
             for i in np.nonzero((di < self.activation_m) & (dmin > 1e-9))[0]:
                 nvec = diff[i, k[i]] / dmin[i]
                 Ji = pin.getFrameJacobian(pm, d, self._avoid_ids[i], _LWA)[:3]
-                G_rows.append(-(nvec @ Ji))
-                h_rows.append(max(self.k_d * (float(di[i]) - self.margin_m), 0.0))
+                keep_off(nvec, Ji, float(di[i]), self.margin_m)
         seg = goal.p_base_obj_seg_m
+        if seg is not None:
+            a0, ab = seg[0], seg[1] - seg[0]
+            L2 = float(ab @ ab)
         if (seg is not None or H.shape[0] or self._obstacles) and self._arm:
-            if seg is not None:
-                a0, ab = seg[0], seg[1] - seg[0]
-                L2 = float(ab @ ab)
             cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
             def frame(fid: int) -> tuple[np.ndarray, np.ndarray]:
@@ -376,21 +390,15 @@ class ReachQP:
                 pt = (1 - f) * pa + f * pb
                 Ji = (1 - f) * Ja + f * Jb
                 if seg is not None:  # the object's capsule
-                    s_ = 0.0 if L2 < 1e-12 else min(max(float((pt - a0) @ ab) / L2, 0.0), 1.0)
-                    diff = pt - (a0 + s_ * ab)
-                    dist = float(np.sqrt(diff @ diff))
+                    diff, dist = _off_segment(pt, a0, ab, L2)
                     di = dist - r - goal.obj_radius_m
                     if di < self.activation_m and dist > 1e-9:
-                        G_rows.append(-((diff / dist) @ Ji))
-                        h_rows.append(max(self.k_d * (di - obj_margin), 0.0))
+                        keep_off(diff / dist, Ji, di, obj_margin)
                 for o0, oab, oL2, o_r in self._obstacles:  # fixed obstacles (the mount)
-                    s_ = min(max(float((pt - o0) @ oab) / oL2, 0.0), 1.0) if oL2 > 0 else 0.0
-                    diff = pt - (o0 + s_ * oab)
-                    dist = float(np.sqrt(diff @ diff))
+                    diff, dist = _off_segment(pt, o0, oab, oL2)
                     di = dist - r - o_r
                     if di < self.activation_m and dist > 1e-9:
-                        G_rows.append(-((diff / dist) @ Ji))
-                        h_rows.append(max(self.k_d * (di - obj_margin), 0.0))
+                        keep_off(diff / dist, Ji, di, obj_margin)
                 if H.shape[0]:  # the human's hand
                     dh = pt[None, :] - H
                     dd = np.sqrt((dh * dh).sum(axis=1))
@@ -398,23 +406,17 @@ class ReachQP:
                     di = float(dd[j]) - r
                     clearance = min(clearance, di)
                     if di < self.activation_m and dd[j] > 1e-9:
-                        G_rows.append(-((dh[j] / dd[j]) @ Ji))
-                        h_rows.append(max(self.k_d * (di - self.margin_m), 0.0))
+                        keep_off(dh[j] / dd[j], Ji, di, self.margin_m)
         if seg is not None and p_goal_m is not None:  # an intermediate point: the whole
-            a0, ab = seg[0], seg[1] - seg[0]  # hand keeps off the object too
-            L2 = float(ab @ ab)
-            for j, fid in enumerate(self._avoid_ids):
+            for j, fid in enumerate(self._avoid_ids):  # hand keeps off the object too
                 if fid == self._fid:
                     continue
                 pt = pin.updateFramePlacement(pm, d, fid).translation
-                s_ = 0.0 if L2 < 1e-12 else min(max(float((pt - a0) @ ab) / L2, 0.0), 1.0)
-                diff = pt - (a0 + s_ * ab)
-                dist = float(np.sqrt(diff @ diff))
+                diff, dist = _off_segment(pt, a0, ab, L2)
                 di = dist - self._avoid_r[j] - goal.obj_radius_m
                 if di < self.activation_m and dist > 1e-9:
-                    Ji = pin.getFrameJacobian(pm, d, fid, _LWA)[:3]
-                    G_rows.append(-((diff / dist) @ Ji))
-                    h_rows.append(max(self.k_d * (di - obj_margin), 0.0))
+                    keep_off(diff / dist, pin.getFrameJacobian(pm, d, fid, _LWA)[:3], di,
+                             obj_margin)
         G = np.array(G_rows) if G_rows else None
         h = np.array(h_rows) if h_rows else None
         dq, detail = self._solve(P, c, G, h, lb, ub)
