@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -25,6 +24,11 @@ import numpy as np
 
 from fsm_handover.frames import R_to_rpy, inv_T, pose_from_xyz_rpy
 from fsm_handover.sim_backends._erd import erd_share_dir, panda_urdf_path
+from fsm_handover.sim_backends._urdf import inertial_xml as _inertial_xml
+from fsm_handover.sim_backends._urdf import material_xml as _material
+from fsm_handover.sim_backends._urdf import num as _f
+from fsm_handover.sim_backends._urdf import vec as _xyz
+from fsm_handover.sim_backends._urdf import write_atomic as _write_atomic
 from fsm_handover.sim_backends.errors import BackendError, UnknownNameError
 
 ASSET_VERSION = "1"
@@ -253,32 +257,9 @@ def default_asset_dir() -> Path:
     return Path(tempfile.gettempdir()) / "fsm_handover_assets"
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    if path.is_file():
-        return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _cache_path(root: Path, stem: str, ext: str, content: bytes) -> Path:
     digest = hashlib.sha1(ASSET_VERSION.encode() + content).hexdigest()[:12]
     return root / f"{stem}_{digest}.{ext}"
-
-
-def _f(x: float) -> str:
-    return f"{x:.9g}"
-
-
-def _xyz(v) -> str:
-    return " ".join(_f(float(x)) for x in v)
 
 
 def gear_obj_text(tip_radius_m: float, root_radius_m: float, width_m: float, teeth: int) -> str:
@@ -362,22 +343,6 @@ def _inertia_cylinder_x(m: float, r: float, h: float) -> tuple[float, float, flo
     ixx = 0.5 * m * r * r
     iyy = m * (3 * r * r + h * h) / 12.0
     return ixx, iyy, iyy
-
-
-def _inertia_box(m: float, sx: float, sy: float, sz: float) -> tuple[float, float, float]:
-    return (m * (sy**2 + sz**2) / 12, m * (sx**2 + sz**2) / 12, m * (sx**2 + sy**2) / 12)
-
-
-def _inertial_xml(m: float, diag: tuple[float, float, float]) -> str:
-    return (
-        f'<inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="{_f(m)}"/>'
-        f'<inertia ixx="{_f(diag[0])}" ixy="0" ixz="0" iyy="{_f(diag[1])}" iyz="0" '
-        f'izz="{_f(diag[2])}"/></inertial>'
-    )
-
-
-def _material(name: str, rgba) -> str:
-    return f'<material name="{name}"><color rgba="{_xyz(rgba)}"/></material>'
 
 
 def shaft_urdf_text(spec: ShaftSpec, gear_obj_path: Path) -> str:

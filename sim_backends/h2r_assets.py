@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
 import re
 import tempfile
 from dataclasses import dataclass
@@ -30,6 +29,11 @@ from pathlib import Path
 import numpy as np
 
 from fsm_handover.controllers.assets_path import erd_robot_path, erd_share_dir
+from fsm_handover.sim_backends._urdf import inertial_xml as _inertial
+from fsm_handover.sim_backends._urdf import material_xml as _material
+from fsm_handover.sim_backends._urdf import num as _f
+from fsm_handover.sim_backends._urdf import vec as _v
+from fsm_handover.sim_backends._urdf import write_atomic
 from fsm_handover.sim_backends.errors import BackendError
 
 H2R_ASSET_VERSION = "h2r-3"
@@ -126,39 +130,8 @@ def _write_cached(root: Path, stem: str, ext: str, text: str) -> Path:
     data = (H2R_ASSET_VERSION + "\n").encode() + text.encode()
     digest = hashlib.sha1(data).hexdigest()[:12]
     path = root / f"{stem}_{digest}.{ext}"
-    if path.is_file():
-        return path
-    root.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=root, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_atomic(path, text.encode("utf-8"))
     return path
-
-
-def _f(x: float) -> str:
-    return f"{x:.9g}"
-
-
-def _v(v) -> str:
-    return " ".join(_f(float(x)) for x in v)
-
-
-def _inertial(mass: float, diag=(0.0, 0.0, 0.0), xyz=(0.0, 0.0, 0.0)) -> str:
-    return (
-        f'<inertial><origin xyz="{_v(xyz)}" rpy="0 0 0"/><mass value="{_f(mass)}"/>'
-        f'<inertia ixx="{_f(diag[0])}" ixy="0" ixz="0" iyy="{_f(diag[1])}" iyz="0" '
-        f'izz="{_f(diag[2])}"/></inertial>'
-    )
-
-
-def _material(name: str, rgba) -> str:
-    return f'<material name="{name}"><color rgba="{_v(rgba)}"/></material>'
 
 
 def _body_and_links(text: str) -> str:
@@ -265,14 +238,6 @@ def ur3_allegro_urdf_text() -> str:
 def _cyl_inertia(m: float, r: float, h: float) -> tuple[float, float, float]:
     ixx = m * (3 * r * r + h * h) / 12.0
     return (ixx, ixx, 0.5 * m * r * r)
-
-
-def _box_inertia(m: float, sx: float, sy: float, sz: float) -> tuple[float, float, float]:
-    return (
-        m * (sy * sy + sz * sz) / 12,
-        m * (sx * sx + sz * sz) / 12,
-        m * (sx * sx + sy * sy) / 12,
-    )
 
 
 def bottle_urdf_text(spec: ObjectSpec = BOTTLE) -> str:
