@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import mul as _mul
 
 import numpy as np
 
@@ -187,10 +188,13 @@ class Admittance:
                 (the observer's dead-zoned ``wrench_ee``).
             S: selection, diagonal (6,) (array or list) or diagonal (6, 6), entries in [0, 1].
         """
-        return self._step(T_plan, wrench_ee, selection_list(S))
+        return _make_output(*self._step(T_plan, wrench_ee, selection_list(S)))
 
-    def _step(self, T_plan: np.ndarray, wrench_ee: np.ndarray, s: list[float]) -> AdmittanceOutput:
-        # step() with the selection already checked (6 floats in [0, 1])
+    def _step(
+        self, T_plan: np.ndarray, wrench_ee: np.ndarray, s: list[float]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        # step() with the selection already checked (6 floats in [0, 1]), the output's fields
+        # as a tuple
         h = np.asarray(wrench_ee, dtype=float)
         if h.shape != (6,):
             raise ConfigError(f"expected wrench_ee of shape (6,), got {h.shape}", key="wrench_ee")
@@ -214,7 +218,7 @@ class Admittance:
             )
         else:  # phi = 0: R = T = I
             gen = hl
-        gen = [si * gi for si, gi in zip(s, gen, strict=True)]
+        gen = list(map(_mul, s, gen))  # S applied after T_A^T, component by component
         if not (any(gen) or any(x) or any(v)):  # at rest, no forcing: nothing to integrate
             return self._idle(T_plan)
         dt = self._dt
@@ -251,7 +255,7 @@ class Admittance:
         self._D_top[:] = (R[0], R[1], R[2], x[0], R[3], R[4], R[5], x[1], R[6], R[7], R[8], x[2])
         T_ref = T_plan.dot(self._D)
         out = np.array(x + v + twist)
-        return _make_output(T_ref, out[:6], out[6:12], out[12:])
+        return T_ref, out[:6], out[6:12], out[12:]
 
     def _rotation(self, r: float, p: float, y: float) -> tuple:
         """``(R(phi) as 9 floats, cos p, sin p, cos y, sin y)``, cached for the last ``phi``.
@@ -265,9 +269,9 @@ class Admittance:
         self._rot_cache = (r, p, y, val)
         return val
 
-    def _idle(self, T_plan: np.ndarray) -> AdmittanceOutput:
+    def _idle(self, T_plan: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         z = np.zeros(18)
-        return _make_output(np.array(T_plan, dtype=float), z[:6], z[6:12], z[12:])
+        return np.array(T_plan, dtype=float), z[:6], z[6:12], z[12:]
 
 
 def selection_list(S: object) -> list[float]:

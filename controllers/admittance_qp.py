@@ -88,10 +88,18 @@ class AdmittanceQP:
             )
         self._w_rigid = None if rigid_weight is None else positive(rigid_weight, "rigid_weight")
         self._patterns: dict[tuple[bool, ...], _Pattern] = {}
-        # the filter's step without re-checking S (unless a subclass overrides step)
-        self._adm_step = (
-            self._adm._step if type(self._adm).step is Admittance.step else self._adm.step
-        )
+        # the filter's step without re-checking S, its output as a tuple (unless a subclass
+        # overrides step)
+        if type(self._adm).step is Admittance.step:
+            self._adm_step = self._adm._step
+        else:
+            step = self._adm.step
+
+            def _adm_step(T_plan: np.ndarray, wrench_ee: np.ndarray, s: list[float]) -> tuple:
+                o = step(T_plan, wrench_ee, s)
+                return o.T_ref, o.dx, o.dxd, o.twist_rel_ref
+
+            self._adm_step = _adm_step
         self._by_s: dict[tuple[float, ...], _Pattern] = {}  # selection values -> pattern
 
     @property
@@ -125,16 +133,31 @@ class AdmittanceQP:
             S: selection diagonal (6,) (1 compliant, 0 rigid) in the ee frame.
             twist_ff_base: optional planned twist ``[m/s, rad/s]`` in base axes (6,).
         """
-        s = selection_list(S)
-        adm = self._adm_step(T_plan, wrench_ee, s)
+        return _make_output(
+            *self._step(self._clik.model._q(q), T_plan, wrench_ee, selection_list(S), twist_ff_base)
+        )
+
+    def _step(
+        self,
+        q: np.ndarray,
+        T_plan: np.ndarray,
+        wrench_ee: np.ndarray,
+        s: list[float],
+        twist_ff_base: np.ndarray | None,
+    ) -> tuple:
+        # step() for a float array q of shape (n,) and the selection as 6 floats in [0, 1]
+        # (checked); the output's fields as a tuple
+        T_ref, dx, dxd, twist_rel = self._adm_step(T_plan, wrench_ee, s)
         clik = self._clik
-        q = np.asarray(q, dtype=float)
-        M_cur, J = clik.model.kinematics_se3(q)
-        err = pin.log6(M_cur.inverse().homogeneous.dot(adm.T_ref)).vector
+        M_cur, J = clik._kin(q)
+        err = pin.log6(M_cur.inverse().homogeneous.dot(T_ref)).vector
         v = clik._gain_vec * err
-        v += adm.twist_rel_ref
+        v += twist_rel
         if twist_ff_base is not None:
-            v += ee_twist_R(M_cur.rotation, twist_ff_base)
+            if type(twist_ff_base) is np.ndarray and twist_ff_base.shape == (6,):
+                v += twist_ff_base.reshape(2, 3).dot(M_cur.rotation).ravel()  # ee_twist_R
+            else:
+                v += ee_twist_R(M_cur.rotation, twist_ff_base)
         s_key = tuple(s)
         pattern = self._by_s.get(s_key)
         if pattern is None:
@@ -151,9 +174,7 @@ class AdmittanceQP:
             w = pattern.weights(self._w_rigid)
             P, c = clik.task_cost(q, J * w[:, None], v * w)
             dq = clik.solve(P, c, lb, ub)
-        return _make_output(
-            dq, q + clik._dt_vec * dq, adm.T_ref, adm.dx, adm.dxd, err, pattern.rigid_mask
-        )
+        return dq, q + clik._dt_vec * dq, T_ref, dx, dxd, err, pattern.rigid_mask
 
     def _pattern(self, s_key: tuple[float, ...]) -> _Pattern:
         key = tuple(si == 0.0 for si in s_key)

@@ -21,6 +21,7 @@ state machine decides what to do.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +42,17 @@ from .trajectory import MinJerkSE3
 
 MODES = ("rigid", "compliant", "giver")
 _ZERO6 = (0.0,) * 6
+
+
+def _frozen(values: tuple[float, ...]) -> np.ndarray:
+    a = np.array(values, dtype=float)
+    a.flags.writeable = False
+    return a
+
+
+# the selections a status can carry in modes "rigid" and "giver" (read-only, shared)
+_S_RIGID = _frozen(_ZERO6)
+_S_GIVER = {s: _frozen((s, 0.0, 0.0, 0.0, 0.0, 0.0)) for s in (0.0, 0.5, 1.0)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,6 +146,20 @@ class ControllerStatus:
 _make_status = fast_constructor(ControllerStatus)
 
 
+def _fast_step(part: object, cls: type, fields: tuple[str, ...]) -> Callable[..., tuple]:
+    """``part._step`` (unchecked inputs, output fields as a tuple) if ``part`` keeps ``cls.step``;
+    for a subclass that overrides ``step``, ``step`` with its record unpacked into ``fields``."""
+    if type(part).step is cls.step:
+        return part._step
+    step = part.step
+
+    def unpacked(*args: object) -> tuple:
+        out = step(*args)
+        return tuple(getattr(out, f) for f in fields)
+
+    return unpacked
+
+
 @register("controller", "agent")
 class AgentController:
     """Observer + trajectory + (admittance) IK QP + joint impedance for one arm.
@@ -186,9 +212,20 @@ class AgentController:
         if max(dts.values()) - min(dts.values()) > 1e-12:
             raise ConfigError(f"all parts must share one dt_s, got {dts}", key="dt_s")
         self._model = model
+        # q and dq are checked once per tick: the parts' unchecked steps (their outputs as
+        # tuples), unless a subclass overrides the public step
+        self._terms = model._terms if type(model).terms is RobotModel.terms else model.terms
+        self._imp_step = _fast_step(
+            impedance, JointImpedance, ("tau_Nm", "tau_unclipped_Nm", "saturated")
+        )
+        self._ik_step = _fast_step(ik, ClikQP, ("dq_radps", "q_ref_rad", "err_twist"))
         self._observer = observer
         self._ik = ik
         self._aqp = aqp
+        # S of a goal was checked by MotionGoal, the giver's is built here
+        self._aqp_step = _fast_step(
+            aqp, AdmittanceQP, ("dq_radps", "q_ref_rad", "T_ref", "dx", "dxd", "err_twist", "rigid")
+        )
         self._imp = impedance
         self._dt = ik.dt_s
         self._tau_source = one_of(tau_source, ("measured", "commanded"), "tau_source")
@@ -232,6 +269,8 @@ class AgentController:
         self._T_hold: np.ndarray | None = None
         self._T_ref_last: np.ndarray | None = None
         self._status: ControllerStatus | None = None
+        self._s_goal: MotionGoal | None = None  # the goal whose S is in _s_vals
+        self._s_vals: list[float] = list(_ZERO6)
         self._last_tau = self._zeros.copy()
         self._observer.reset()
         self._aqp.reset()
@@ -342,7 +381,7 @@ class AgentController:
                 f"expected a JointState of {self._n} joints, got q {q.shape}, dq {dq.shape}",
                 key="joint_state",
             )
-        terms = self._model.terms(q, dq)
+        terms = self._terms(q, dq)
         if self._q_ref is None:
             self._q_ref = q.copy()
             if self._posture == "initial":
@@ -371,28 +410,33 @@ class AgentController:
         failed = False
         try:
             if mode == "rigid":
-                S = np.zeros(6)
-                out = self._ik.step(q_ref, T_plan, twist_ff)
+                S = _S_RIGID
+                dq_ref, q_next, err = self._ik_step(q_ref, T_plan, twist_ff)
                 T_ref = T_plan
             else:
                 if mode == "compliant":
                     S = goal.S
-                else:  # eq. (9), as plain floats (same values as giver_selection)
+                    if goal is not self._s_goal:  # its values as floats, once per goal
+                        self._s_goal, self._s_vals = goal, S.tolist()
+                    s_vals = self._s_vals
+                else:  # eq. (9): S_11 = (1 - sgn f_x) / 2, as giver_selection gives it
                     f_x = float(obs.wrench_ee[0])
-                    S = [0.5 * (1.0 - (f_x > 0.0) + (f_x < 0.0)), 0.0, 0.0, 0.0, 0.0, 0.0]
-                out = self._aqp.step(q_ref, T_plan, obs.wrench_ee, S, twist_ff)
-                T_ref = out.T_ref
-            dq_ref, err = out.dq_radps, out.err_twist
-            self._q_ref = q_ref = out.q_ref_rad
+                    s_x = 0.5 * (1.0 - (f_x > 0.0) + (f_x < 0.0))
+                    S = _S_GIVER[s_x]
+                    s_vals = [s_x, 0.0, 0.0, 0.0, 0.0, 0.0]
+                dq_ref, q_next, T_ref, _, _, err, _ = self._aqp_step(
+                    q_ref, T_plan, obs.wrench_ee, s_vals, twist_ff
+                )
+            self._q_ref = q_ref = q_next
         except SolverError:
             failed = True
             dq_ref, err, T_ref = self._zeros, np.full(6, np.nan), self._T_ref_last
         self._T_ref_last = T_ref
-        imp = self._imp.step(q, dq, q_ref, terms, dq_ref)
-        self._last_tau = imp.tau_Nm
+        tau, _, saturated = self._imp_step(q, dq, q_ref, terms, dq_ref)
+        self._last_tau = tau
         self._status = _make_status(
-            t, q_ref, dq_ref, T_plan, T_ref, terms.T_base_ee, err, np.asarray(S, float), obs,
-            imp.tau_Nm, imp.saturated, failed, done,
+            t, q_ref, dq_ref, T_plan, T_ref, terms.T_base_ee, err, S, obs,
+            tau, saturated, failed, done,
         )  # fmt: skip
         self._k += 1
-        return imp.tau_Nm
+        return tau

@@ -122,6 +122,11 @@ class ClikQP:
                 f"model must be a RobotModel, got {type(model).__name__}", key="model"
             )
         self._model = model
+        # kinematics without re-checking q (unless a subclass overrides kinematics_se3)
+        kin = RobotModel.kinematics_se3
+        self._kin = (
+            model._kinematics_se3 if type(model).kinematics_se3 is kin else model.kinematics_se3
+        )
         self._dt = positive(dt_s, "dt_s")
         self._dt_vec = np.full(model.nv, self._dt)  # array x array beats float x array
         self.gain = gain
@@ -343,16 +348,24 @@ class ClikQP:
         in base axes at the ee origin (as :meth:`MinJerkSE3.sample` gives); it is rotated
         into the ee frame.
         """
-        q = np.asarray(q, dtype=float)
-        M_cur, J = self._model.kinematics_se3(q)
+        return _make_output(*self._step(self._model._q(q), T_ref, twist_ff_base))
+
+    def _step(
+        self, q: np.ndarray, T_ref: np.ndarray, twist_ff_base: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        # step() for a float array q of shape (n,); the output's fields as a tuple
+        M_cur, J = self._kin(q)
         err = pin.log6(M_cur.inverse().homogeneous.dot(T_ref)).vector
         v = self._gain_vec * err
         if twist_ff_base is not None:
-            v += ee_twist_R(M_cur.rotation, twist_ff_base)
+            if type(twist_ff_base) is np.ndarray and twist_ff_base.shape == (6,):
+                v += twist_ff_base.reshape(2, 3).dot(M_cur.rotation).ravel()  # ee_twist_R
+            else:
+                v += ee_twist_R(M_cur.rotation, twist_ff_base)
         P, c = self.task_cost(q, J, v)
         lb, ub = self._bounds(q)
         dq = self.solve(P, c, lb, ub)
-        return _make_output(dq, q + self._dt_vec * dq, err)
+        return dq, q + self._dt_vec * dq, err
 
 
 def ee_twist(T_base_ee: np.ndarray, twist_base: np.ndarray) -> np.ndarray:

@@ -133,6 +133,18 @@ class JointImpedance:
             raise ConfigError(
                 f"expected q, dq of shape ({self._n},), got {q.shape}, {dq.shape}", key="q"
             )
+        return _make_output(*self._step(q, dq, q_ref, terms, dq_ref))
+
+    def _step(
+        self,
+        q: np.ndarray,
+        dq: np.ndarray,
+        q_ref: np.ndarray,
+        terms: ModelTerms,
+        dq_ref: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray, bool]:
+        # step() for float arrays q, dq already of shape (n,) (the controller's tick); the
+        # output's fields as a tuple
         # same operations as K_p (q_ref - q) - K_d (dq - dq_ref) + g + C dq, in place
         tau = np.subtract(q_ref, q)
         tau *= self._K_p
@@ -143,8 +155,8 @@ class JointImpedance:
         tau += terms.g
         if self._coriolis:
             tau += terms.C.dot(dq)
-        raw = tau.copy()
-        np.minimum(tau, self._tau_max, out=tau)
+        raw = tau
+        tau = np.minimum(raw, self._tau_max)
         np.maximum(tau, self._tau_lo, out=tau)
         prev = self._prev
         if prev is not None:
@@ -152,4 +164,4 @@ class JointImpedance:
             np.maximum(tau, prev - self._dtau_step, out=tau)
         saturated = raw.tolist() != tau.tolist()
         self._prev = tau
-        return _make_output(tau.copy(), raw, saturated)
+        return tau.copy(), raw, saturated

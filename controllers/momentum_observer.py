@@ -62,25 +62,28 @@ def deadzone(x: np.ndarray, threshold: np.ndarray | float) -> np.ndarray:
 
 
 def _deadzone_pair(
-    h_base: np.ndarray, h_ee: np.ndarray, thr: list[float], thr2: tuple[float, float]
+    h_base: np.ndarray,
+    h_ee: np.ndarray,
+    thr: tuple[np.ndarray, np.ndarray],
+    thr2: tuple[float, float],
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(deadzone(h_base, thr), deadzone(h_ee, thr))``, on plain floats (faster for 12 values).
+    """``(deadzone(h_base, thr), deadzone(h_ee, thr))`` in one pass over the 12 values.
 
-    ``thr``: the 6 thresholds twice (12,); ``thr2``: (force, moment) thresholds squared.
-    If ``|f| <= thr_f`` and ``|m| <= thr_m`` (2-norms) every component of both frames lies
-    inside the dead zone (a rotation keeps the norm), so both outputs are exactly zero
-    without a pass over the components.
+    ``thr``: ``(-t, t)``, ``t`` the 6 thresholds twice (arrays (12,)); ``thr2``: (force,
+    moment) thresholds squared. If ``|f| <= thr_f`` and ``|m| <= thr_m`` (2-norms) every
+    component of both frames lies inside the dead zone (a rotation keeps the norm), so both
+    outputs are exactly zero without a pass over the components. Otherwise
+    ``x - clip(x, -t, t)``: ``x - t`` above, ``x + t`` below and exactly ``+0.0`` inside
+    (the same bits as :func:`deadzone`).
     """
     f0, f1, f2, m0, m1, m2 = h_base.tolist()
-    if f0 * f0 + f1 * f1 + f2 * f2 <= thr2[0] and m0 * m0 + m1 * m1 + m2 * m2 <= thr2[1]:
-        z = np.zeros(12)
-    else:
-        z = np.array(
-            [
-                v - t if v > t else (v + t if v < -t else 0.0)
-                for v, t in zip((f0, f1, f2, m0, m1, m2, *h_ee.tolist()), thr, strict=True)
-            ]
-        )
+    z = np.zeros(12)
+    if f0 * f0 + f1 * f1 + f2 * f2 > thr2[0] or m0 * m0 + m1 * m1 + m2 * m2 > thr2[1]:
+        z[:6] = h_base
+        z[6:] = h_ee
+        inside = np.maximum(z, thr[0])
+        np.minimum(inside, thr[1], out=inside)
+        z -= inside
     return z[:6], z[6:]
 
 
@@ -132,7 +135,8 @@ class MomentumObserver:
         thr_f = positive(deadzone_N, "deadzone_N", allow_zero=True)
         thr_m = positive(deadzone_Nm, "deadzone_Nm", allow_zero=True)
         self._thr_list = [thr_f] * 3 + [thr_m] * 3
-        self._thr_list2 = self._thr_list * 2
+        thr12 = np.array(self._thr_list * 2)
+        self._thr12 = (-thr12, thr12)
         # squared, and a hair below, so that the norm test never disagrees with the per-axis one
         self._thr_sq = (thr_f * thr_f * (1.0 - 1e-12), thr_m * thr_m * (1.0 - 1e-12))
         lam = positive(pinv_damping, "pinv_damping", allow_zero=True)
@@ -243,7 +247,7 @@ class MomentumObserver:
             h_base = np.linalg.lstsq(J.T, r, rcond=1e-9)[0]
         # [R^T f, R^T m]: each row times R
         h_ee = h_base.reshape(2, 3).dot(terms.T_base_ee[:3, :3]).ravel()
-        dz_base, dz_ee = _deadzone_pair(h_base, h_ee, self._thr_list2, self._thr_sq)
+        dz_base, dz_ee = _deadzone_pair(h_base, h_ee, self._thr12, self._thr_sq)
         return _make_output(r, h_base, dz_base, h_ee, dz_ee)
 
     def _check_sizes(self, n: int) -> None:

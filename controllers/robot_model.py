@@ -313,8 +313,11 @@ class RobotModel:
 
     def kinematics_se3(self, q: np.ndarray) -> tuple[pin.SE3, np.ndarray]:
         """Like :meth:`kinematics` but the pose as a ``pinocchio.SE3`` (cheaper to invert)."""
+        return self._kinematics_se3(self._q(q))
+
+    def _kinematics_se3(self, q: np.ndarray) -> tuple[pin.SE3, np.ndarray]:
+        # kinematics_se3() for a float array of shape (nq,) (the IK steps)
         m, d, fid = self._model, self._data, self._fid
-        q = self._q(q)
         pin.computeJointJacobians(m, d, q)
         return pin.updateFramePlacement(m, d, fid), pin.getFrameJacobian(m, d, fid, _LOCAL)
 
@@ -337,9 +340,11 @@ class RobotModel:
 
     def terms(self, q: np.ndarray, dq: np.ndarray) -> ModelTerms:
         """All dynamics terms (see :class:`ModelTerms`) at ``q`` [rad], ``dq`` [rad/s]."""
+        return self._terms(self._q(q), self._v(dq))
+
+    def _terms(self, q: np.ndarray, dq: np.ndarray) -> ModelTerms:
+        # terms() for float arrays already of shape (nq,) and (nv,) (the controller's tick)
         m, d, fid = self._model, self._data, self._fid
-        q = self._q(q)
-        dq = self._v(dq)
         pin.computeJointJacobians(m, d, q)
         T = pin.updateFramePlacement(m, d, fid).homogeneous
         J_ee = pin.getFrameJacobian(m, d, fid, _LOCAL)

@@ -35,6 +35,9 @@ class TrajectorySample(NamedTuple):
     twist_base: np.ndarray
 
 
+_new_sample = tuple.__new__  # TrajectorySample without its Python-level __new__ (1 kHz path)
+
+
 def min_jerk(tau: float) -> tuple[float, float, float]:
     """``(s, ds/dtau, d2s/dtau2)`` of the minimum-jerk law at ``tau`` in [0, 1]."""
     t2 = tau * tau
@@ -157,11 +160,13 @@ class MinJerkSE3:
         if tau >= 1.0:
             return TrajectorySample(self._T1.copy(), np.zeros(6))
         tau = max(tau, 0.0)
-        s, ds, _ = min_jerk(tau)
+        t2 = tau * tau  # min_jerk(tau)[:2], inline
+        s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
+        ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
         if self._angle_rad > 0.0:
             a = s * self._angle_rad
             coef = (1.0, s, math.sin(a), 1.0 - math.cos(a))
         else:
             coef = (1.0, s, 0.0, 0.0)
         out = np.array(coef).dot(self._ADBC)  # A + s D + sin(a) B + (1 - cos(a)) C, (4, 4)
-        return TrajectorySample(out, (ds / T) * self._W)
+        return _new_sample(TrajectorySample, (out, (ds / T) * self._W))

@@ -8,6 +8,8 @@ applied at every physics step until the next command.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pybullet as p
 
@@ -130,6 +132,8 @@ class PybulletRobot:
         self.q_max_rad = np.array([li[9] for li in limits])
         self.tau_max_Nm = np.array([li[10] for li in limits])
         self.dq_max_radps = np.array([li[11] for li in limits])
+        self._tau_hi = self.tau_max_Nm.copy()
+        self._tau_lo = -self.tau_max_Nm
         self._tau = np.zeros(7)
         self._tau_list = [0.0] * 7
 
@@ -146,10 +150,12 @@ class PybulletRobot:
         tau = np.asarray(tau_Nm, dtype=float)
         if tau.shape != (7,):
             raise BackendError(f"{self.name}: torque must have shape (7,), got {tau.shape}")
-        if not np.all(np.isfinite(tau)):
+        if not all(map(math.isfinite, tau.tolist())):
             raise BackendError(f"{self.name}: torque has non-finite entries: {tau.tolist()}")
-        self._tau = np.clip(tau, -self.tau_max_Nm, self.tau_max_Nm)
-        self._tau_list = self._tau.tolist()
+        held = np.minimum(tau, self._tau_hi)  # a new array: the caller's is never held
+        np.maximum(held, self._tau_lo, out=held)
+        self._tau = held
+        self._tau_list = held.tolist()
 
     @property
     def gripper(self) -> PybulletGripper:

@@ -108,7 +108,7 @@ def test_qp_failure_holds_the_reference_and_is_flagged(model, pin_arm, q_home, m
     def fail(*args, **kwargs):
         raise SolverError("scripted failure")
 
-    monkeypatch.setattr(ac._ik, "step", fail)
+    monkeypatch.setattr(ac._ik, "solve", fail)  # the QP solver fails
     run(ac, arm, 1)
     assert ac.status.qp_failed
     np.testing.assert_array_equal(ac.status.q_ref_rad, q_ref)

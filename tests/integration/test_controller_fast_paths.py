@@ -14,8 +14,13 @@ import qpsolvers
 
 from fsm_handover.controllers import (
     Admittance,
+    AdmittanceQP,
+    AgentController,
     ClikQP,
     ControllerStatus,
+    JointImpedance,
+    MomentumObserver,
+    MotionGoal,
     ObserverOutput,
     RobotModel,
     deadzone,
@@ -23,6 +28,7 @@ from fsm_handover.controllers import (
 )
 from fsm_handover.controllers._records import fast_constructor
 from fsm_handover.controllers.momentum_observer import _deadzone_pair
+from fsm_handover.sim_backends.base import JointState
 
 Q_HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 
@@ -37,12 +43,13 @@ def test_deadzone_pair_equals_the_public_deadzone_in_both_frames():
     rng = np.random.default_rng(3)
     thr = [3.0] * 3 + [1.0] * 3
     thr_sq = (9.0 * (1 - 1e-12), 1.0 * (1 - 1e-12))
+    thr12 = np.array(thr * 2)
     cases = [rng.normal(0.0, s, 6) for s in (0.3, 1.0, 3.0, 10.0) for _ in range(50)]
     cases += [np.array([3.0, 0, 0, 0, 0, 0]), np.array([0, 0, 0, 0, 0, -1.0]), np.zeros(6)]
     for h_base in cases:
         R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
         h_ee = h_base.reshape(2, 3).dot(R).ravel()
-        dz_base, dz_ee = _deadzone_pair(h_base, h_ee, thr * 2, thr_sq)
+        dz_base, dz_ee = _deadzone_pair(h_base, h_ee, (-thr12, thr12), thr_sq)
         np.testing.assert_array_equal(dz_base, deadzone(h_base, thr))
         np.testing.assert_array_equal(dz_ee, deadzone(h_ee, thr))
 
@@ -125,3 +132,54 @@ def test_admittance_rotation_cache_matches_a_fresh_filter():
         np.testing.assert_array_equal(out_a.T_ref, out_b.T_ref)
         np.testing.assert_array_equal(out_a.twist_rel_ref, out_b.twist_rel_ref)
     assert np.any(a.dx[3:])
+
+
+def test_parts_that_override_step_are_used_by_the_controller(model):
+    """Subclasses that override ``step`` are called (not the unchecked fast paths) and, doing the
+    same computation, give the torques of the stock parts, bit for bit, in every mode."""
+    calls: dict[str, int] = {}
+
+    def counted(cls: type) -> type:
+        def step(self, *args, **kwargs):
+            calls[cls.__name__] = calls.get(cls.__name__, 0) + 1
+            return cls.step(self, *args, **kwargs)
+
+        return type(f"Counted{cls.__name__}", (cls,), {"step": step})
+
+    def build(custom: bool) -> AgentController:
+        wrap = counted if custom else (lambda cls: cls)
+        m = RobotModel(panda_urdf_path())
+        ik = wrap(ClikQP)(m, dt_s=0.001)
+        return AgentController(
+            m,
+            MomentumObserver(dt_s=0.001),
+            ik,
+            wrap(JointImpedance)(dt_s=0.001),
+            wrap(AdmittanceQP)(ik, wrap(Admittance)(dt_s=0.001)),
+        )
+
+    stock, custom = build(False), build(True)
+    T0 = None
+    rng = np.random.default_rng(11)
+    tau = np.zeros(7)
+    for k in range(90):
+        q = Q_HOME + 0.01 * np.sin(0.05 * k + np.arange(7))
+        dq = 0.05 * np.cos(0.05 * k + np.arange(7))
+        js = JointState(q, dq, tau)
+        if k == 1:
+            T0 = stock.status.T_plan.copy()
+        if k in (1, 30, 60):
+            T = T0.copy()
+            T[2, 3] += 0.01 * k / 30
+            mode, S = {1: ("rigid", (0.0,) * 6), 30: ("compliant", (1, 1, 1, 0, 0, 0)),
+                       60: ("giver", (0.0,) * 6)}[k]  # fmt: skip
+            for ac in (stock, custom):
+                ac.set_goal(MotionGoal(T, S=S, mode=mode))
+        tau_stock = stock.tick(js)
+        tau_custom = custom.tick(JointState(q.copy(), dq.copy(), tau.copy()))
+        np.testing.assert_array_equal(tau_custom, tau_stock)
+        tau = tau_stock + rng.normal(0.0, 0.5, 7)  # a torque the observer sees as external
+    assert calls["ClikQP"] >= 25
+    assert calls["AdmittanceQP"] >= 55
+    assert calls["JointImpedance"] == 90
+    assert calls["Admittance"] == calls["AdmittanceQP"]
