@@ -7,7 +7,14 @@ Usage::
 
 (``CONTROL_TICK_QUICK=1`` in the environment is the same as ``--quick``.)
 
-Keys of the JSON object (times are medians over repetitions):
+Keys of the JSON object. The components, ``tick_per_robot_us``, ``rtf_two_robots`` and
+``render_ms`` are measured in several repetitions and the least disturbed one is reported
+(as :mod:`timeit` does): another process on the machine only ever adds time, so the best
+repetition is the cost of the computation itself, and it stays put where a median over all
+repetitions drifts with the load (on a shared 2-core machine by 10-50 %). Within a
+repetition, tick times are medians over its ticks, component times means over many calls.
+``tick_in_loop_us``, ``io_us`` and ``step_us`` come from one closed-loop run (medians over
+its ticks):
 
 - ``model_us``: :meth:`RobotModel.terms` (FK, both Jacobians, M, C, g) per call [us];
 - ``observer_us``: :meth:`MomentumObserver.update` [us];
@@ -26,9 +33,10 @@ Keys of the JSON object (times are medians over repetitions):
 - ``io_us``: ``read`` + ``command_torque`` of one arm [us]; ``step_us``: one physics step
   of the whole cell [us];
 - ``rtf_two_robots``: simulated seconds per wall-clock second with both arms under full
-  control at 1 kHz (read, tick, command, step; no rendering);
+  control at 1 kHz (read, tick, command, step; no rendering): the fastest of several
+  runs of 2 s of simulated time, each the run's simulated over its wall-clock time;
 - ``render_ms``: one wrist-camera frame (``capture``, TinyRenderer) at ``640x480`` and
-  ``320x240`` [ms].
+  ``320x240``, the fastest of several [ms].
 """
 
 from __future__ import annotations
@@ -36,6 +44,7 @@ from __future__ import annotations
 import argparse
 import inspect
 import json
+import math
 import os
 import platform
 import statistics
@@ -64,8 +73,8 @@ TCP = "panda_hand_tcp"
 _pc = time.perf_counter
 
 
-def median_us(fn: Callable[[], object], number: int, repeat: int) -> float:
-    """Median over ``repeat`` runs of the mean time of ``number`` calls of ``fn`` [us]."""
+def best_us(fn: Callable[[], object], number: int, repeat: int) -> float:
+    """Lowest over ``repeat`` runs of the mean time of ``number`` calls of ``fn`` [us]."""
     fn()
     runs = []
     for _ in range(repeat):
@@ -73,7 +82,7 @@ def median_us(fn: Callable[[], object], number: int, repeat: int) -> float:
         for _ in range(number):
             fn()
         runs.append((_pc() - t0) / number)
-    return 1e6 * statistics.median(runs)
+    return 1e6 * min(runs)
 
 
 def make_cell() -> CellConfig:
@@ -200,13 +209,15 @@ def replay_ticks(loop: Loop, spans: dict[str, tuple[int, int]], repeat: int) -> 
     """Median tick time per mode [us] of a fresh controller fed arm 0's recorded sequence.
 
     Same joint states and goals at the same ticks, so the same computation as in the loop
-    (the controller is deterministic), without the physics step between ticks.
+    (the controller is deterministic), without the physics step between ticks. The median
+    of each of ``repeat`` replays; the lowest of them.
     """
-    times: dict[str, list[float]] = {label: [] for label in spans}
-    which = [None] * len(loop.record)
-    for label, (a, b) in spans.items():
-        which[a:b] = [times[label]] * (b - a)
+    best = {label: math.inf for label in spans}
+    which: list[list[float] | None] = [None] * len(loop.record)
     for _ in range(repeat):
+        times: dict[str, list[float]] = {label: [] for label in spans}
+        for label, (a, b) in spans.items():
+            which[a:b] = [times[label]] * (b - a)
         ac = AgentController.for_panda()
         for k, js in enumerate(loop.record):
             goal = loop.events.get(k)
@@ -217,11 +228,13 @@ def replay_ticks(loop: Loop, spans: dict[str, tuple[int, int]], repeat: int) -> 
             dt = _pc() - t0
             if which[k] is not None:
                 which[k].append(dt)
-    return {label: 1e6 * statistics.median(v) for label, v in times.items()}
+        for label, v in times.items():
+            best[label] = min(best[label], statistics.median(v))
+    return {label: 1e6 * v for label, v in best.items()}
 
 
 def bench_rtf(loop: Loop, n_ticks: int, repeat: int) -> float:
-    """Median simulated-to-wall time ratio over ``repeat`` runs of ``n_ticks`` ticks."""
+    """Highest simulated-to-wall time ratio of ``repeat`` runs of ``n_ticks`` ticks."""
     ratios = []
     sign = 1.0
     for _ in range(repeat):
@@ -231,11 +244,11 @@ def bench_rtf(loop: Loop, n_ticks: int, repeat: int) -> float:
         t0 = _pc()
         loop.run(n_ticks)
         ratios.append(n_ticks * loop.b.dt_s / (_pc() - t0))
-    return statistics.median(ratios)
+    return max(ratios)
 
 
 def bench_render(backend: PybulletBackend, repeat: int) -> dict[str, float]:
-    """Median ``capture`` time per resolution [ms] (time advanced past the camera rate)."""
+    """Lowest ``capture`` time per resolution [ms] (time advanced past the camera rate)."""
     out = {}
     for name in ("giver", "receiver"):
         cam = backend.robot(name).cameras["wrist"]
@@ -248,7 +261,7 @@ def bench_render(backend: PybulletBackend, repeat: int) -> dict[str, float]:
             cam.capture()
             times.append(_pc() - t0)
         w, h = cam.resolution
-        out[f"{w}x{h}"] = 1e3 * statistics.median(times[1:])
+        out[f"{w}x{h}"] = 1e3 * min(times[1:])
     return out
 
 
@@ -268,13 +281,13 @@ def bench_components(loop: Loop, number: int, repeat: int) -> dict[str, object]:
     wrench = np.array([-4.0, 1.0, 0.5, 0.1, -0.2, 0.05])
     S_all = [1.0] * 6
     res: dict[str, object] = {
-        "model_us": median_us(lambda: model.terms(q, dq), number, repeat),
-        "observer_us": median_us(lambda: obs.update(q, dq, tau, terms), number, repeat),
-        "admittance_us": median_us(lambda: adm.step(T_ref, wrench, S_all), number, repeat),
+        "model_us": best_us(lambda: model.terms(q, dq), number, repeat),
+        "observer_us": best_us(lambda: obs.update(q, dq, tau, terms), number, repeat),
+        "admittance_us": best_us(lambda: adm.step(T_ref, wrench, S_all), number, repeat),
     }
     aqp = AdmittanceQP(ClikQP(model, dt_s=0.001))
     S_giver = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-    res["admittance_qp_us"] = median_us(
+    res["admittance_qp_us"] = best_us(
         lambda: aqp.step(q, T_ref, wrench, S_giver, twist), number, repeat
     )
     clik: dict[str, float] = {}
@@ -287,9 +300,9 @@ def bench_components(loop: Loop, number: int, repeat: int) -> dict[str, object]:
             continue
         # heavy solvers (OSQP through qpsolvers rebuilds its problem) get fewer calls
         n = max(2, number // 20) if solver not in ("daqp", "quadprog") else number
-        clik[solver] = median_us(lambda ik=ik: ik.step(q, T_ref, twist), n, repeat)
+        clik[solver] = best_us(lambda ik=ik: ik.step(q, T_ref, twist), n, repeat)
     ik = ClikQP(model, dt_s=0.001, solver="daqp", direct_daqp=True)
-    clik["daqp_direct"] = median_us(lambda: ik.step(q, T_ref, twist), number, repeat)
+    clik["daqp_direct"] = best_us(lambda: ik.step(q, T_ref, twist), number, repeat)
     res["clik_us"] = clik
     return res
 
@@ -311,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     quick = args.quick or os.environ.get("CONTROL_TICK_QUICK", "") not in ("", "0")
     number, repeat = (20, 3) if quick else (2000, 15)
     n_ticks = 200 if quick else 3000
-    replay_repeat = 1 if quick else 5
+    replay_repeat = 1 if quick else 7
     rtf_ticks, rtf_repeat = (200, 2) if quick else (2000, 7)
     render_repeat = 1 if quick else 9
 

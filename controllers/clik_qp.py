@@ -25,6 +25,7 @@ from __future__ import annotations
 import warnings
 from ctypes import c_int
 from dataclasses import dataclass
+from operator import gt as _gt
 from typing import Any
 
 import numpy as np
@@ -238,10 +239,9 @@ class ClikQP:
     def _bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # velocity_bounds without the copies: away from the limits it returns the limit
         # arrays themselves (read, never written, by the solvers)
-        for qi, lo, hi in zip(q.tolist(), self._far_lo, self._far_hi, strict=True):
-            if qi < lo or qi > hi:
-                break
-        else:  # every joint farther than dq_max * dt from its bounds
+        ql = q.tolist()
+        if not (any(map(_gt, self._far_lo, ql)) or any(map(_gt, ql, self._far_hi))):
+            # every joint farther than dq_max * dt from its bounds
             return self._dq_lo, self._dq_hi
         qs = q * self._inv_dt
         lb = self._q_lo_dt - qs
