@@ -324,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     quick = args.quick or os.environ.get("CONTROL_TICK_QUICK", "") not in ("", "0")
     number, repeat = (20, 3) if quick else (2000, 15)
     n_ticks = 200 if quick else 3000
-    replay_repeat = 1 if quick else 7
+    replay_repeat = 1 if quick else 15
     rtf_ticks, rtf_repeat = (200, 2) if quick else (2000, 7)
     render_repeat = 1 if quick else 9
 
