@@ -119,6 +119,9 @@ class BackendCfg:
     name: str = spec("pybullet", plugin="backend")
     gui: bool = False
     dt_s: float = spec(0.001, lo=1e-5, hi=0.01)
+    shaft_sleeping: bool = spec(
+        True, doc="a shaft at rest is deactivated until touched or moved (Bullet sleeping)"
+    )
 
 
 @dataclass(frozen=True)

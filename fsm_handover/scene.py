@@ -109,6 +109,7 @@ def cell_config(sc: Scenario, draw: EpisodeDraw) -> object:
     return CellConfig(
         dt_s=sc.backend.dt_s,
         gui=sc.backend.gui,
+        shaft_sleeping=sc.backend.shaft_sleeping,
         giver=_robot(sc.robots.giver, "D435", draw.seed * 2 + 1, GIVER_CAMERA_MOUNT),
         receiver=_robot(sc.robots.receiver, "L515", draw.seed * 2 + 2, RECEIVER_CAMERA_MOUNT),
         box_xy_m=draw.box_xy_m,

@@ -191,10 +191,14 @@ class CellConfig:
     shaft's ``shaft_lateral_friction``, ``shaft_spinning_friction``,
     ``shaft_rolling_friction``; the fingers' ``finger_lateral_friction``; optional contact
     compliance ``contact_stiffness_Npm`` / ``contact_damping_Nspm`` on shafts and fingers
-    (None = rigid contacts). Gripper: ``gripper_speed_mps`` opening speed of the width,
-    ``gripper_open_force_N`` force used to open and hold open, ``gripper_max_force_N`` the
-    largest close force accepted. ``asset_dir``: where generated assets are cached (None =
-    a folder in the system temp dir).
+    (None = rigid contacts). ``shaft_sleeping``: a shaft at rest (in the box, on the table)
+    is deactivated by Bullet until something touches it or it is moved, as resting bodies
+    are in Bullet by default (pybullet keeps multibodies awake unless told); it then costs
+    no contact solving (a third of the physics step of the default cell). Gripper:
+    ``gripper_speed_mps`` opening speed of the width, ``gripper_open_force_N`` force used to
+    open and hold open, ``gripper_max_force_N`` the largest close force accepted.
+    ``asset_dir``: where generated assets are cached (None = a folder in the system temp
+    dir).
     """
 
     dt_s: float = 0.001
@@ -224,6 +228,7 @@ class CellConfig:
     finger_lateral_friction: float = 1.0
     contact_stiffness_Npm: float | None = 3.0e4
     contact_damping_Nspm: float | None = 1.0e3
+    shaft_sleeping: bool = True
     gripper_speed_mps: float = 0.1
     gripper_open_force_N: float = 20.0
     gripper_max_force_N: float = 140.0
@@ -275,6 +280,9 @@ class CellConfig:
                 "contact_stiffness_Npm and contact_damping_Nspm must be both set or both None",
                 key="contact_stiffness_Npm",
             )
+        for key in ("gui", "shaft_sleeping"):
+            if not isinstance(getattr(self, key), bool):
+                raise ConfigError(f"expected true or false, got {getattr(self, key)!r}", key=key)
         _check_pos(self.gripper_speed_mps, "gripper_speed_mps")
         _check_pos(self.gripper_open_force_N, "gripper_open_force_N")
         _check_pos(self.gripper_max_force_N, "gripper_max_force_N")

@@ -240,6 +240,13 @@ class PybulletBackend:
                     physicsClientId=self._cid,
                     **kw,
                 )
+            if c.shaft_sleeping:  # deactivated while at rest, woken by a touch (see CellConfig)
+                p.changeDynamics(
+                    uid,
+                    -1,
+                    activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING,
+                    physicsClientId=self._cid,
+                )
             self.shaft_specs[name] = spec
 
     def _build_robot(self, name: str, rcfg: RobotConfig, urdf: Path) -> PybulletRobot:
@@ -248,6 +255,10 @@ class PybulletBackend:
         T_world_base = pose_from_xyz_rpy(rcfg.base_xyz_m, rcfg.base_rpy_rad)
         uid = self._load(urdf, T_world_base, fixed=True, flags=p.URDF_USE_INERTIA_FROM_FILE)
         body = self._register(name, uid, "robot")
+        # the fixed base stands on the table: their contact can carry no force into the
+        # simulation (both immovable), so it is not generated (a tenth of the physics step)
+        table = self._bodies["table"].uid
+        p.setCollisionFilterPair(uid, table, -1, -1, 0, physicsClientId=cid)
         links, joints = _link_index(cid, uid)
         missing = [j for j in (*ARM_JOINTS, *FINGER_JOINTS) if j not in joints]
         if missing or "wrist_camera_optical" not in links:
@@ -410,6 +421,7 @@ class PybulletBackend:
             body.uid, T[:3, 3].tolist(), _quat(T[:3, :3]), physicsClientId=self._cid
         )
         p.resetBaseVelocity(body.uid, [0, 0, 0], [0, 0, 0], physicsClientId=self._cid)
+        self._wake(body.uid)  # a sleeping body moved by hand must fall and settle again
 
     def _set_wrench(
         self, uid: int, link: int, force: np.ndarray, point_link: np.ndarray, torque: np.ndarray
@@ -419,9 +431,15 @@ class PybulletBackend:
         else:
             self._wrenches[(uid, link)] = (force, point_link, torque)
 
+    def _wake(self, uid: int) -> None:
+        p.changeDynamics(
+            uid, -1, activationState=p.ACTIVATION_STATE_WAKE_UP, physicsClientId=self._cid
+        )
+
     def _apply_wrenches(self) -> None:
         cid = self._cid
         for (uid, link), (force, point_link, torque) in self._wrenches.items():
+            self._wake(uid)  # Bullet ignores forces on a sleeping body
             if link < 0:
                 pos, orn = p.getBasePositionAndOrientation(uid, physicsClientId=cid)
             else:

@@ -42,6 +42,8 @@ def test_config_is_frozen():
         (lambda: CellConfig(shaft_type="XYZ"), "shaft_type"),
         (lambda: CellConfig(marker_id=50), "marker_id"),
         (lambda: CellConfig(contact_stiffness_Npm=None), "contact_stiffness_Npm"),
+        (lambda: CellConfig(shaft_sleeping="yes"), "shaft_sleeping"),
+        (lambda: CellConfig(gui=1), "gui"),
         (lambda: CameraConfig(hfov_deg=200.0), "camera.hfov_deg"),
         (lambda: CameraConfig(near_m=1.0, far_m=0.5), "camera.far_m"),
         (lambda: RobotConfig(q0_rad=(0.0,) * 7), "robot.q0_rad[3]"),

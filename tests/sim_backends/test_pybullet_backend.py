@@ -234,3 +234,43 @@ def test_step_after_close_raises():
     b.close()
     with pytest.raises(BackendError, match="closed"):
         b.step()
+
+
+@pytest.mark.parametrize("sleeping", [True, False])
+def test_resting_shaft_sleeps_until_touched_moved_or_pushed(sleeping):
+    """With ``shaft_sleeping`` a shaft at rest is deactivated: a force put on it behind the
+    backend's back (raw pybullet) does nothing, as Bullet ignores forces on sleeping bodies.
+    A test wrench through truth and a teleport wake it (a finger touching it does too: the
+    grasp tests and campaigns start from a sleeping shaft); without
+    ``shaft_sleeping`` it is never deactivated."""
+    b = PybulletBackend(_cell(shaft_sleeping=sleeping))
+    try:
+        cid, uid = b.client_id, b.body("shaft").uid
+
+        def z() -> float:
+            return b.truth.body_pose("shaft")[2, 3]
+
+        def raw_push(n: int) -> None:
+            for _ in range(n):
+                pos = p.getBasePositionAndOrientation(uid, physicsClientId=cid)[0]
+                p.applyExternalForce(uid, -1, [0, 0, 30.0], pos, p.WORLD_FRAME, physicsClientId=cid)
+                _hold(b, 1)
+
+        _hold(b, 3000)  # settle, then the sleep timeout (2 s of rest)
+        z0 = z()
+        raw_push(50)
+        assert bool(abs(z() - z0) < 1e-9) == sleeping  # ignored only while asleep
+        _hold(b, 3000)
+        z0 = z()
+        b.truth.apply_external_force("shaft", "bearing_0", [0.0, 0.0, 30.0])
+        _hold(b, 50)
+        b.truth.clear_external_forces()
+        assert z() > z0 + 1e-3  # the backend's own test wrench wakes it
+        _hold(b, 3000)
+        T = b.truth.body_pose("shaft")
+        T[2, 3] += 0.02
+        b.set_body_pose("shaft", T)
+        _hold(b, 300)
+        assert abs(z() - (T[2, 3] - 0.02)) < 2e-3  # moved by hand: it fell back into the box
+    finally:
+        b.close()
