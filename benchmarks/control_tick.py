@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/control_tick.py            # full run (about a minute on 2 cores)
+    python benchmarks/control_tick.py            # full run (about 40 s on 2 cores)
     python benchmarks/control_tick.py --quick    # tiny repetition counts (a smoke test)
 
 (``CONTROL_TICK_QUICK=1`` in the environment is the same as ``--quick``.)
@@ -325,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
     number, repeat = (20, 3) if quick else (2000, 15)
     n_ticks = 200 if quick else 3000
     replay_repeat = 1 if quick else 15
-    rtf_ticks, rtf_repeat = (200, 2) if quick else (2000, 7)
+    rtf_ticks, rtf_repeat = (200, 2) if quick else (2000, 15)
     render_repeat = 1 if quick else 9
 
     warnings.filterwarnings("ignore")  # OSQP's notices through qpsolvers
