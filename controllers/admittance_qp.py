@@ -28,7 +28,7 @@ import pinocchio as pin
 from fsm_handover.errors import ConfigError
 from fsm_handover.plugins import register
 
-from ._records import fast_constructor
+from ._records import fast_constructor, unchecked
 from ._validate import positive
 from .admittance import Admittance, selection_list
 from .clik_qp import ClikQP, ee_twist_R
@@ -88,18 +88,10 @@ class AdmittanceQP:
             )
         self._w_rigid = None if rigid_weight is None else positive(rigid_weight, "rigid_weight")
         self._patterns: dict[tuple[bool, ...], _Pattern] = {}
-        # the filter's step without re-checking S, its output as a tuple (unless a subclass
-        # overrides step)
-        if type(self._adm).step is Admittance.step:
-            self._adm_step = self._adm._step
-        else:
-            step = self._adm.step
-
-            def _adm_step(T_plan: np.ndarray, wrench_ee: np.ndarray, s: list[float]) -> tuple:
-                o = step(T_plan, wrench_ee, s)
-                return o.T_ref, o.dx, o.dxd, o.twist_rel_ref
-
-            self._adm_step = _adm_step
+        # the filter's step without re-checking S, its output as a tuple
+        self._adm_step = unchecked(
+            self._adm, Admittance, "step", ("T_ref", "dx", "dxd", "twist_rel_ref")
+        )
         self._by_s: dict[tuple[float, ...], _Pattern] = {}  # selection values -> pattern
 
     @property
@@ -154,10 +146,7 @@ class AdmittanceQP:
         v = clik._gain_vec * err
         v += twist_rel
         if twist_ff_base is not None:
-            if type(twist_ff_base) is np.ndarray and twist_ff_base.shape == (6,):
-                v += twist_ff_base.reshape(2, 3).dot(M_cur.rotation).ravel()  # ee_twist_R
-            else:
-                v += ee_twist_R(M_cur.rotation, twist_ff_base)
+            v += ee_twist_R(M_cur.rotation, twist_ff_base)
         s_key = tuple(s)
         pattern = self._by_s.get(s_key)
         if pattern is None:

@@ -21,7 +21,6 @@ state machine decides what to do.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,7 +29,7 @@ from fsm_handover.errors import ConfigError, SolverError
 from fsm_handover.plugins import register
 from fsm_handover.sim_backends.base import JointState
 
-from ._records import fast_constructor
+from ._records import fast_constructor, unchecked
 from ._validate import as_selection, as_transform, one_of, positive
 from .admittance_qp import AdmittanceQP
 from .assets_path import panda_urdf_path
@@ -146,20 +145,6 @@ class ControllerStatus:
 _make_status = fast_constructor(ControllerStatus)
 
 
-def _fast_step(part: object, cls: type, fields: tuple[str, ...]) -> Callable[..., tuple]:
-    """``part._step`` (unchecked inputs, output fields as a tuple) if ``part`` keeps ``cls.step``;
-    for a subclass that overrides ``step``, ``step`` with its record unpacked into ``fields``."""
-    if type(part).step is cls.step:
-        return part._step
-    step = part.step
-
-    def unpacked(*args: object) -> tuple:
-        out = step(*args)
-        return tuple(getattr(out, f) for f in fields)
-
-    return unpacked
-
-
 @register("controller", "agent")
 class AgentController:
     """Observer + trajectory + (admittance) IK QP + joint impedance for one arm.
@@ -214,17 +199,20 @@ class AgentController:
         self._model = model
         # q and dq are checked once per tick: the parts' unchecked steps (their outputs as
         # tuples), unless a subclass overrides the public step
-        self._terms = model._terms if type(model).terms is RobotModel.terms else model.terms
-        self._imp_step = _fast_step(
-            impedance, JointImpedance, ("tau_Nm", "tau_unclipped_Nm", "saturated")
+        self._terms = unchecked(model, RobotModel, "terms")
+        self._imp_step = unchecked(
+            impedance, JointImpedance, "step", ("tau_Nm", "tau_unclipped_Nm", "saturated")
         )
-        self._ik_step = _fast_step(ik, ClikQP, ("dq_radps", "q_ref_rad", "err_twist"))
+        self._ik_step = unchecked(ik, ClikQP, "step", ("dq_radps", "q_ref_rad", "err_twist"))
         self._observer = observer
         self._ik = ik
         self._aqp = aqp
         # S of a goal was checked by MotionGoal, the giver's is built here
-        self._aqp_step = _fast_step(
-            aqp, AdmittanceQP, ("dq_radps", "q_ref_rad", "T_ref", "dx", "dxd", "err_twist", "rigid")
+        self._aqp_step = unchecked(
+            aqp,
+            AdmittanceQP,
+            "step",
+            ("dq_radps", "q_ref_rad", "T_ref", "dx", "dxd", "err_twist", "rigid"),
         )
         self._imp = impedance
         self._dt = ik.dt_s

@@ -35,7 +35,7 @@ import qpsolvers
 from fsm_handover.errors import ConfigError, SolverError
 from fsm_handover.plugins import register
 
-from ._records import fast_constructor
+from ._records import fast_constructor, unchecked
 from ._validate import as_vector, positive
 from .robot_model import RobotModel
 
@@ -124,10 +124,7 @@ class ClikQP:
             )
         self._model = model
         # kinematics without re-checking q (unless a subclass overrides kinematics_se3)
-        kin = RobotModel.kinematics_se3
-        self._kin = (
-            model._kinematics_se3 if type(model).kinematics_se3 is kin else model.kinematics_se3
-        )
+        self._kin = unchecked(model, RobotModel, "kinematics_se3")
         self._dt = positive(dt_s, "dt_s")
         self._dt_vec = np.full(model.nv, self._dt)  # array x array beats float x array
         self.gain = gain
@@ -358,10 +355,7 @@ class ClikQP:
         err = pin.log6(M_cur.inverse().homogeneous.dot(T_ref)).vector
         v = self._gain_vec * err
         if twist_ff_base is not None:
-            if type(twist_ff_base) is np.ndarray and twist_ff_base.shape == (6,):
-                v += twist_ff_base.reshape(2, 3).dot(M_cur.rotation).ravel()  # ee_twist_R
-            else:
-                v += ee_twist_R(M_cur.rotation, twist_ff_base)
+            v += ee_twist_R(M_cur.rotation, twist_ff_base)
         P, c = self.task_cost(q, J, v)
         lb, ub = self._bounds(q)
         dq = self.solve(P, c, lb, ub)

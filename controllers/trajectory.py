@@ -160,9 +160,7 @@ class MinJerkSE3:
         if tau >= 1.0:
             return TrajectorySample(self._T1.copy(), np.zeros(6))
         tau = max(tau, 0.0)
-        t2 = tau * tau  # min_jerk(tau)[:2], inline
-        s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
-        ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
+        s, ds, _ = min_jerk(tau)
         if self._angle_rad > 0.0:
             a = s * self._angle_rad
             coef = (1.0, s, math.sin(a), 1.0 - math.cos(a))

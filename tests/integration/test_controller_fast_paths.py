@@ -134,7 +134,7 @@ def test_admittance_rotation_cache_matches_a_fresh_filter():
     assert np.any(a.dx[3:])
 
 
-def test_parts_that_override_step_are_used_by_the_controller(model):
+def test_parts_that_override_step_are_used_by_the_controller():
     """Subclasses that override ``step`` are called (not the unchecked fast paths) and, doing the
     same computation, give the torques of the stock parts, bit for bit, in every mode."""
     calls: dict[str, int] = {}
