@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 
-from fsm_handover.config import Scenario
 from fsm_handover.machine import StateMachine
 
 
@@ -48,16 +47,21 @@ class Perception:
 
 @dataclass
 class AgentContext:
-    """What an agent's states see: the clock, the agent's own parts and its blackboard."""
+    """What an agent's states see: the clock, the agent's own parts and its blackboard.
 
-    t_s: float
-    agent: str
-    cfg: Scenario
-    robot: Any
-    control: Any
-    camera: Any
-    perception: Perception
-    knowledge: Knowledge
+    The one context type of every scenario kind; a kind fills the parts its states use
+    (``robot`` is the agent's own robot interface, or the facade over it that the kind's
+    states call) and leaves the rest at their defaults.
+    """
+
+    t_s: float = 0.0
+    agent: str = ""
+    cfg: Any = None
+    robot: Any = None
+    control: Any = None
+    camera: Any = None
+    perception: Perception = field(default_factory=Perception)
+    knowledge: Knowledge = field(default_factory=Knowledge)
     blackboard: dict[str, Any] = field(default_factory=dict)
     events: list[tuple[float, str, Any]] = field(default_factory=list)
 

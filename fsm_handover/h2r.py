@@ -306,8 +306,8 @@ def run_h2r_episode(scenario: HumanToRobotScenario, seed: int | None = None,
                     out_dir: str | Path | None = None) -> dict[str, Any]:
     """Run one episode; returns its summary (and writes ``trace.jsonl`` / ``summary.json``
     into ``out_dir`` if given). Runtime faults end as outcomes, never as exceptions."""
+    from fsm_handover.agent import AgentContext
     from fsm_handover.sim_backends.h2r_cell import H2RCell
-    from fsm_handover.states.h2r._base import H2RContext
     from fsm_handover.trace import SignalRecord, TraceRecorder, TransitionRecord, write_trace
 
     sc = scenario
@@ -322,7 +322,7 @@ def run_h2r_episode(scenario: HumanToRobotScenario, seed: int | None = None,
     try:
         agent, machine = build_receiver(sc, cell, seed)
         machine.add_listener(rec)
-        ctx = H2RContext(io=agent, t_s=0.0)
+        ctx = AgentContext(t_s=0.0, agent="receiver", cfg=sc, robot=agent)
         every = max(1, int(round(1.0 / (sc.fsm_rate_hz * sc.backend_dt_s))))
         human_phase = cell.human.phase
         outcome = None

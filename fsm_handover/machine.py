@@ -32,7 +32,7 @@ Semantics
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 from fsm_handover.errors import InvalidDefinition, TransitionChainExceeded, UndeclaredOutcome
@@ -45,15 +45,6 @@ class Context(Protocol):
     """What a machine needs of its context: the simulation clock."""
 
     t_s: float
-
-
-@dataclass
-class AgentContext:
-    """A simple context: simulation time, the agent's name and its own blackboard."""
-
-    t_s: float = 0.0
-    agent: str = ""
-    blackboard: dict[str, Any] = field(default_factory=dict)
 
 
 class State:

@@ -242,12 +242,12 @@ def _policy_reach_class():
             self._next = 0.0
 
         def on_enter(self, ctx) -> None:
-            ctx.io.perception_on(False)
-            ctx.io.zero_load()
+            ctx.robot.perception_on(False)
+            ctx.robot.zero_load()
             self._next = ctx.t_s
 
         def step(self, ctx) -> str | None:
-            io = ctx.io
+            io = ctx.robot
             tac = io.tactile()
             if tac.arm or tac.hand_other:
                 return "wrong_contact"

@@ -1,22 +1,13 @@
-"""The context of the receiver's states and a helper base class."""
+"""A helper base class of the human-to-robot receiver's states.
+
+The states get the framework's one :class:`~fsm_handover.agent.AgentContext`; its ``robot``
+is the receiver's :class:`~fsm_handover.states.h2r.agent.ReceiverIO`.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any
-
+from fsm_handover.agent import AgentContext
 from fsm_handover.machine import State
-from fsm_handover.states.h2r.agent import ReceiverIO
-
-
-@dataclass
-class H2RContext:
-    """Simulation time, the agent's name, its blackboard and its robot (``io``)."""
-
-    io: ReceiverIO
-    t_s: float = 0.0
-    agent: str = "receiver"
-    blackboard: dict[str, Any] = field(default_factory=dict)
 
 
 class H2RState(State):
@@ -24,6 +15,6 @@ class H2RState(State):
 
     failures: tuple[str, ...] = ()
 
-    def on_exit(self, ctx: H2RContext, outcome: str) -> None:
+    def on_exit(self, ctx: AgentContext, outcome: str) -> None:
         if outcome in self.failures or outcome == "timeout":
             ctx.blackboard.setdefault("failure", f"{self.name}:{outcome}")

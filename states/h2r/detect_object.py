@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from fsm_handover.states.h2r._base import H2RContext, H2RState
+from fsm_handover.agent import AgentContext
+from fsm_handover.states.h2r._base import H2RState
 
 
 class DetectObject(H2RState):
@@ -13,12 +14,12 @@ class DetectObject(H2RState):
     def __init__(self, name: str = "detect", *, timeout_s: float = 10.0) -> None:
         super().__init__(name, timeout_s=timeout_s)
 
-    def on_enter(self, ctx: H2RContext) -> None:
-        ctx.io.perception_on(True)
-        ctx.io.open_hand()
+    def on_enter(self, ctx: AgentContext) -> None:
+        ctx.robot.perception_on(True)
+        ctx.robot.open_hand()
 
-    def step(self, ctx: H2RContext) -> str | None:
-        if ctx.io.latest is not None:
+    def step(self, ctx: AgentContext) -> str | None:
+        if ctx.robot.latest is not None:
             ctx.blackboard["t_detected_s"] = ctx.t_s
             return "detected"
         return None

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from fsm_handover.states.h2r._base import H2RContext, H2RState
+from fsm_handover.agent import AgentContext
+from fsm_handover.states.h2r._base import H2RState
 
 
 class Grasp(H2RState):
@@ -21,13 +22,13 @@ class Grasp(H2RState):
         self.min_fingers = int(min_fingers)
         self.min_close_s = float(min_close_s)
 
-    def on_enter(self, ctx: H2RContext) -> None:
+    def on_enter(self, ctx: AgentContext) -> None:
         self._grip_since = None
-        ctx.io.hold()
-        ctx.io.close_hand()
+        ctx.robot.hold()
+        ctx.robot.close_hand()
 
-    def step(self, ctx: H2RContext) -> str | None:
-        io = ctx.io
+    def step(self, ctx: AgentContext) -> str | None:
+        io = ctx.robot
         tac = io.tactile()
         if tac.arm:
             ctx.blackboard["wrong_links"] = tac.links

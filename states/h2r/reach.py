@@ -18,7 +18,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from fsm_handover.states.h2r._base import H2RContext, H2RState
+from fsm_handover.agent import AgentContext
+from fsm_handover.states.h2r._base import H2RState
 from fsm_handover.states.h2r.agent import (
     ALIGN_APPROACH_RAD,
     ALIGN_AXIS_RAD,
@@ -86,9 +87,9 @@ class Reach(H2RState):
         self._best_t = 0.0
         self._goal = None
 
-    def on_enter(self, ctx: H2RContext) -> None:
-        est = ctx.blackboard.get("estimate") or ctx.io.latest
-        ctx.io.perception_on(False)
+    def on_enter(self, ctx: AgentContext) -> None:
+        est = ctx.blackboard.get("estimate") or ctx.robot.latest
+        ctx.robot.perception_on(False)
         self._goal = None
         self._phase = "entry"
         self._best, self._best_t = float("inf"), ctx.t_s
@@ -98,8 +99,8 @@ class Reach(H2RState):
         if not passes:
             return
         self._goal = self._choose(ctx, passes)
-        ctx.io.zero_load()
-        ctx.io.reach(self._goal, self._entry_point(self._goal))
+        ctx.robot.zero_load()
+        ctx.robot.reach(self._goal, self._entry_point(self._goal))
         ctx.blackboard["goal"] = self._goal
 
     def _passes(self, est) -> list[list]:
@@ -125,14 +126,14 @@ class Reach(H2RState):
                 ReachLeg(pre_grasp_point(goal, self.pre_m), None, self.pre_tol_m),
                 ReachLeg(None, self.approach_speed_mps, self.preview_tol_m)]
 
-    def _choose(self, ctx: H2RContext, passes: list[list]):
+    def _choose(self, ctx: AgentContext, passes: list[list]):
         """The first goal whose rollout arrives; else the one that got farthest."""
         if len(passes) == 1 and len(passes[0]) == 1:
             return passes[0][0]
         best, best_key, tried = passes[0][0], None, 0
         for cands in passes:
             for g in cands:
-                prev = ctx.io.preview_reach(g, self._legs(g))
+                prev = ctx.robot.preview_reach(g, self._legs(g))
                 tried += 1
                 if prev.ok:
                     ctx.blackboard["reach_candidates_tried"] = tried
@@ -149,8 +150,8 @@ class Reach(H2RState):
         d = c * fingers + np.sqrt(max(1.0 - c * c, 0.0)) * g.n_base_approach
         return pre_grasp_point(g, self.pre_m) - self.entry_back_m * d
 
-    def step(self, ctx: H2RContext) -> str | None:
-        io = ctx.io
+    def step(self, ctx: AgentContext) -> str | None:
+        io = ctx.robot
         goal = ctx.blackboard.get("goal")
         if self._goal is None or goal is not self._goal:
             return "unreachable"

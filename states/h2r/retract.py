@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from fsm_handover.states.h2r._base import H2RContext, H2RState
+from fsm_handover.agent import AgentContext
+from fsm_handover.states.h2r._base import H2RState
 
 
 class Retract(H2RState):
@@ -19,16 +20,16 @@ class Retract(H2RState):
         super().__init__(name, timeout_s=timeout_s)
         self.back_m, self.up_m, self.speed_mps = back_m, up_m, speed_mps
 
-    def on_enter(self, ctx: H2RContext) -> None:
-        ctx.io.set_compliant(False)
+    def on_enter(self, ctx: AgentContext) -> None:
+        ctx.robot.set_compliant(False)
         goal = ctx.blackboard.get("goal")
         n = np.zeros(3) if goal is None else np.asarray(goal.n_base_approach)
-        ctx.io.move_linear(-self.back_m * n + np.array([0.0, 0.0, self.up_m]), self.speed_mps)
+        ctx.robot.move_linear(-self.back_m * n + np.array([0.0, 0.0, self.up_m]), self.speed_mps)
 
-    def step(self, ctx: H2RContext) -> str | None:
-        tac = ctx.io.tactile()
+    def step(self, ctx: AgentContext) -> str | None:
+        tac = ctx.robot.tactile()
         if tac.fingers == 0 and not tac.palm:
             return "dropped"
-        if ctx.io.reach_status().done:
+        if ctx.robot.reach_status().done:
             return "done"
         return None

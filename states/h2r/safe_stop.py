@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from fsm_handover.states.h2r._base import H2RContext, H2RState
+from fsm_handover.agent import AgentContext
+from fsm_handover.states.h2r._base import H2RState
 
 
 class SafeRetreat(H2RState):
@@ -18,8 +19,8 @@ class SafeRetreat(H2RState):
         super().__init__(name, timeout_s=timeout_s)
         self.back_m, self.speed_mps = back_m, speed_mps
 
-    def on_enter(self, ctx: H2RContext) -> None:
-        io = ctx.io
+    def on_enter(self, ctx: AgentContext) -> None:
+        io = ctx.robot
         io.perception_on(False)
         io.set_compliant(False)
         io.open_hand()
@@ -27,8 +28,8 @@ class SafeRetreat(H2RState):
         io.move_linear(-self.back_m * np.asarray(T[:3, 0]) + np.array([0.0, 0.0, 0.02]),
                        self.speed_mps)
 
-    def step(self, ctx: H2RContext) -> str | None:
-        return "done" if ctx.io.reach_status().done else None
+    def step(self, ctx: AgentContext) -> str | None:
+        return "done" if ctx.robot.reach_status().done else None
 
 
 class SafeHold(H2RState):
@@ -40,9 +41,9 @@ class SafeHold(H2RState):
         super().__init__(name)
         self.hold_s = float(hold_s)
 
-    def on_enter(self, ctx: H2RContext) -> None:
-        ctx.io.set_compliant(True)
-        ctx.io.hold()
+    def on_enter(self, ctx: AgentContext) -> None:
+        ctx.robot.set_compliant(True)
+        ctx.robot.hold()
 
-    def step(self, ctx: H2RContext) -> str | None:
+    def step(self, ctx: AgentContext) -> str | None:
         return "done" if ctx.t_s - self.t_entered_s >= self.hold_s else None

@@ -3,7 +3,8 @@ full expected weight in the hand), never releasing the object."""
 
 from __future__ import annotations
 
-from fsm_handover.states.h2r._base import H2RContext, H2RState
+from fsm_handover.agent import AgentContext
+from fsm_handover.states.h2r._base import H2RState
 
 
 class TakeLoad(H2RState):
@@ -23,13 +24,13 @@ class TakeLoad(H2RState):
         self.gravity = gravity_mps2
         self._since: float | None = None
 
-    def on_enter(self, ctx: H2RContext) -> None:
+    def on_enter(self, ctx: AgentContext) -> None:
         self._since = None
-        ctx.io.set_compliant(True)
-        ctx.io.lift(self.lift_m, self.speed_mps)
+        ctx.robot.set_compliant(True)
+        ctx.robot.lift(self.lift_m, self.speed_mps)
 
-    def step(self, ctx: H2RContext) -> str | None:
-        io = ctx.io
+    def step(self, ctx: AgentContext) -> str | None:
+        io = ctx.robot
         tac = io.tactile()
         if tac.fingers == 0 and not tac.palm:
             return "dropped"

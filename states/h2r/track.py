@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from fsm_handover.states.h2r._base import H2RContext, H2RState
+from fsm_handover.agent import AgentContext
+from fsm_handover.states.h2r._base import H2RState
 from fsm_handover.states.h2r.tracker import StillnessMonitor
 
 
@@ -32,15 +33,15 @@ class Track(H2RState):
         self.lost_after_s = float(lost_after_s)
         self._last_t: float | None = None
 
-    def on_enter(self, ctx: H2RContext) -> None:
+    def on_enter(self, ctx: AgentContext) -> None:
         self.monitor.reset()
         self.long_monitor.reset()
         self._moved = False
         self._last_t = None
-        ctx.io.perception_on(True)
+        ctx.robot.perception_on(True)
 
-    def step(self, ctx: H2RContext) -> str | None:
-        io = ctx.io
+    def step(self, ctx: AgentContext) -> str | None:
+        io = ctx.robot
         seen = io.last_seen_s
         if seen is None or ctx.t_s - seen > self.lost_after_s:
             return "lost_track"

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import pytest
 
+from fsm_handover.agent import AgentContext
 from fsm_handover.errors import InvalidDefinition, TransitionChainExceeded, UndeclaredOutcome
-from fsm_handover.machine import AgentContext, Branch, CompositeState, State, StateMachine
+from fsm_handover.machine import Branch, CompositeState, State, StateMachine
 from fsm_handover.trace import TraceRecorder
 
 

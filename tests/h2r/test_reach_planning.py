@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
+from fsm_handover.agent import AgentContext
 from fsm_handover.errors import ConfigError
 from fsm_handover.h2r import _cell_config, build_receiver, load_h2r_scenario, sample_presentation
 from fsm_handover.sim_backends.h2r_cell import H2RCell, TactileReading
-from fsm_handover.states.h2r._base import H2RContext
 from fsm_handover.states.h2r.agent import ReachLeg, ReachPreview, ReachStatus
 from fsm_handover.states.h2r.geometry import front_approach, front_approaches
 from fsm_handover.states.h2r.reach import Reach
@@ -128,7 +128,7 @@ def test_reach_takes_the_first_candidate_whose_rollout_arrives(n_bad):
     with the relaxed object margin) and commands the first that arrives; when none does it
     takes the one that got through the most legs."""
     io = _PreviewIO(n_bad)
-    ctx = H2RContext(io=io)
+    ctx = AgentContext(agent="receiver", robot=io)
     ctx.blackboard["estimate"] = _estimate()
     state = Reach(candidates=6, relaxed_obj_margin_m=0.0, finger_shift_m=0.01)
     state.on_enter(ctx)
@@ -171,7 +171,7 @@ def test_a_stalled_last_leg_close_to_the_goal_grasps(err_m, outcome):
     """When the straight last leg stalls within preview_tol_m of the goal (aligned), the hand
     is close enough for the fingers: reached; farther off it is unreachable."""
     io = _StallIO(err_m)
-    ctx = H2RContext(io=io)
+    ctx = AgentContext(agent="receiver", robot=io)
     ctx.blackboard["estimate"] = _estimate()
     state = Reach(candidates=6, stall_s=0.5, preview_tol_m=0.010)
     state.on_enter(ctx)

@@ -5,8 +5,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from fsm_handover.agent import AgentContext
 from fsm_handover.sim_backends.h2r_cell import TactileReading
-from fsm_handover.states.h2r._base import H2RContext
 from fsm_handover.states.h2r.agent import HandStatus, ReachPreview, ReachStatus
 from fsm_handover.states.h2r.machine import TRANSITIONS, build_receiver_machine
 from fsm_handover.states.h2r.tracker import ObjectEstimate
@@ -91,7 +91,7 @@ def run_state(name: str, setup, steps: int = 400, dt: float = 0.01):
     first transition leaving that state."""
     m = build_receiver_machine()
     io = ScriptedIO()
-    ctx = H2RContext(io=io)
+    ctx = AgentContext(agent="receiver", robot=io)
     records = []
     m.add_listener(records.append)
     m.start(ctx)
