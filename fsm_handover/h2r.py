@@ -154,7 +154,7 @@ class HumanToRobotScenario:
 
 
 def _register_plugins() -> None:
-    import fsm_handover.states.h2r.tracker  # noqa: F401  (registers the h2r_color detector)
+    import fsm_handover.perception.object_color_detector  # noqa: F401  (registers h2r_color)
 
 
 def load_h2r_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ()

@@ -1,7 +1,9 @@
 """Perception plugins: detectors, grasp estimation, DLT calibration, ArUco tracking, mAP.
 
 Importing this package registers the detector plugins ``"color"`` (the default: HSV
-segmentation, no learned weights), ``"dnn"`` and ``"oracle"``.
+segmentation, no learned weights), ``"dnn"``, ``"oracle"`` and ``"h2r_color"`` (the
+human-to-robot receiver's object colour detector, :class:`ObjectColorDetector`; its
+:class:`ObjectTracker` turns a box and an RGB-D frame into an :class:`ObjectEstimate`).
 OpenCV and PyYAML are imported only when a function that needs them runs, so importing
 the package stays cheap.
 """
@@ -88,8 +90,11 @@ from .grasp_pipeline import (
     grasp_ratios_from_specs,
 )
 from .marker_tracker import MarkerEstimate, MarkerTracker
+from .object_color_detector import ColorModel, ObjectColorDetector
+from .object_tracker import ClassModel, ObjectEstimate, ObjectTracker
 from .oracle_detector import OracleDetector
 from .stability_monitor import StabilityMonitor
+from .stillness_monitor import StillnessMonitor
 
 __all__ = [
     "CLASSES",
@@ -99,7 +104,9 @@ __all__ = [
     "CalibrationResult",
     "CalibrationTarget",
     "CameraCalibration",
+    "ClassModel",
     "ColorDetector",
+    "ColorModel",
     "Detection",
     "Detector",
     "DetectorEvaluation",
@@ -118,6 +125,9 @@ __all__ = [
     "MarkerEstimate",
     "MarkerEvaluation",
     "MarkerTracker",
+    "ObjectColorDetector",
+    "ObjectEstimate",
+    "ObjectTracker",
     "OracleDetector",
     "SceneGenerator",
     "SceneOptions",
@@ -126,6 +136,7 @@ __all__ = [
     "ShaftHypothesis",
     "ShaftImageEstimate",
     "StabilityMonitor",
+    "StillnessMonitor",
     "TargetPoints",
     "add_calibration_target",
     "augment",

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from fsm_handover.agent import AgentContext
+from fsm_handover.perception.stillness_monitor import StillnessMonitor
 from fsm_handover.states.h2r._base import H2RState
-from fsm_handover.states.h2r.tracker import StillnessMonitor
 
 
 class Track(H2RState):
