@@ -5,6 +5,8 @@
 - Vectors are named ``<quantity>_<frame>_<unit>``: ``p_base_ee_m`` (position of the ee in
   the base frame, metres), ``f_ee_N`` (force in the ee frame, newtons), ``tau_Nm``,
   ``q_rad``, ``dq_radps``, ``dt_s``, ``t_s``.
+- A quaternion is ``(x, y, z, w)`` (pybullet's and scipy's order); rotation conversions
+  (quaternion, roll-pitch-yaw) are written once here, on Pinocchio.
 - A wrench is ``[f_x, f_y, f_z, m_x, m_y, m_z]`` (force first), a twist
   ``[v_x, v_y, v_z, w_x, w_y, w_z]`` (linear first), matching Pinocchio.
 - Simulation time ``t_s`` is read from the backend; nothing in the framework reads the
@@ -13,7 +15,18 @@
 
 from __future__ import annotations
 
+from functools import cache
+from types import ModuleType
+
 import numpy as np
+
+
+@cache
+def _pinocchio() -> ModuleType:
+    """Pinocchio, imported on first use (the engine's import stays light)."""
+    import pinocchio
+
+    return pinocchio
 
 
 def make_T(R: np.ndarray, p_m: np.ndarray) -> np.ndarray:
@@ -56,11 +69,31 @@ def rpy_to_R(rpy_rad: np.ndarray) -> np.ndarray:
 
 
 def R_to_rpy(R: np.ndarray) -> np.ndarray:
-    """Roll-pitch-yaw [rad] of ``R``; inverse of :func:`rpy_to_R` away from gimbal lock."""
-    pitch = np.arctan2(-R[2, 0], np.hypot(R[0, 0], R[1, 0]))
-    roll = np.arctan2(R[2, 1], R[2, 2])
-    yaw = np.arctan2(R[1, 0], R[0, 0])
-    return np.array([roll, pitch, yaw])
+    """Roll-pitch-yaw [rad] of a rotation ``R`` (3, 3): ``rpy_to_R(R_to_rpy(R)) == R`` for
+    every rotation, the gimbal-lock poses (pitch +-90 deg) included (Pinocchio's
+    ``rpy.matrixToRpy``; roll in [-pi, pi], pitch in [-pi/2, pi/2], yaw in [-pi, pi])."""
+    return np.asarray(_pinocchio().rpy.matrixToRpy(np.asarray(R, dtype=float)), dtype=float)
+
+
+def quat_from_R(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion ``(x, y, z, w)`` (pybullet's and scipy's order) of a rotation
+    ``R`` (3, 3), shape (4,). Pinocchio's (Eigen's) conversion: ``w >= 0`` when the trace
+    is positive, otherwise the component of the largest diagonal entry is positive."""
+    return _pinocchio().Quaternion(np.asarray(R, dtype=float)).coeffs()
+
+
+def R_from_quat(quat_xyzw) -> np.ndarray:
+    """Rotation matrix (3, 3) of a quaternion ``(x, y, z, w)`` (normalised first)."""
+    q = np.asarray(quat_xyzw, dtype=float)
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or not q.any():
+        raise ValueError(f"a quaternion needs 4 finite values, not all 0, got {quat_xyzw!r}")
+    return _pinocchio().Quaternion(q).normalized().toRotationMatrix()
+
+
+def T_from_pos_quat(pos_m, quat_xyzw) -> np.ndarray:
+    """Homogeneous transform from a position [m] (3,) and a quaternion ``(x, y, z, w)``
+    (pybullet's ``getBasePositionAndOrientation`` / ``getLinkState`` pair)."""
+    return make_T(R_from_quat(quat_xyzw), pos_m)
 
 
 def pose_from_xyz_rpy(xyz_m: np.ndarray, rpy_rad: np.ndarray) -> np.ndarray:
