@@ -1,4 +1,5 @@
-"""The original work's reach as a Gymnasium environment, its reward, and a policy Reach state.
+"""The original work's reach as a Gymnasium environment and its reward (the policy Reach state,
+``PolicyReach``, is in :mod:`fsm_handover.states.h2r.policy_reach`, imported here).
 
 ``HandoverReachEnv`` (``fsm_handover.rl:HandoverReachEnv``) has the paper's
 
@@ -22,13 +23,17 @@ The object is presented in the original spawn region with a seeded roll in ``til
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from fsm_handover.errors import ConfigError
+from fsm_handover.states.h2r.policy_reach import (  # noqa: F401  (re-exported)
+    PolicyReach,
+    load_policy,
+    policy_observation,
+)
 
 DISTANCE_THRESHOLD_M = 0.09
 
@@ -94,7 +99,7 @@ class HandoverReachEnv(gym.Env):
                  max_steps: int = 250, control_hz: float = 125.0,
                  weights: RewardWeights = RewardWeights(),
                  q_home_rad: tuple[float, ...] | None = None) -> None:
-        from fsm_handover.h2r import H2RControlCfg, SpawnCfg
+        from fsm_handover.scenarios.h2r.schema import H2R_Q_HOME_RAD, SpawnCfg
 
         super().__init__()
         self.object_name = object_name
@@ -103,7 +108,7 @@ class HandoverReachEnv(gym.Env):
         self.weights = weights
         self.spawn = SpawnCfg()
         self.q_home = np.array(q_home_rad if q_home_rad is not None
-                               else H2RControlCfg().q_home_rad, dtype=float)
+                               else H2R_Q_HOME_RAD, dtype=float)
         self._substeps = max(1, int(round(1000.0 / control_hz)))
         q_lo = np.array([-2 * math.pi] * 6, dtype=np.float32)
         q_lo[2] = -math.pi
@@ -118,7 +123,7 @@ class HandoverReachEnv(gym.Env):
 
     # ------------------------------------------------------------------ helpers
     def _make_cell(self, seed: int):
-        from fsm_handover.h2r import presentation_pose
+        from fsm_handover.scenarios.h2r.presentation import presentation_pose
         from fsm_handover.sim_backends.h2r_cell import H2RCell, H2RCellConfig, HumanConfig
 
         rng = np.random.default_rng([seed, 7])
@@ -187,79 +192,3 @@ class HandoverReachEnv(gym.Env):
         if self._cell is not None:
             self._cell.close()
             self._cell = None
-
-
-# ---------------------------------------------------------------------------- policy reach
-def load_policy(path: str) -> Callable[[np.ndarray], np.ndarray]:
-    """A trained policy as ``obs -> action``: a stable-baselines3 PPO ``.zip`` (``rl`` extra)."""
-    from pathlib import Path
-
-    if not path or not Path(path).is_file():
-        raise ConfigError(f"policy file not found: {path!r}", key="control.policy_path")
-    try:
-        from stable_baselines3 import PPO
-    except ImportError as exc:
-        raise ConfigError("a PPO policy needs the 'rl' extra (stable-baselines3)",
-                          key="control.policy_path") from exc
-    model = PPO.load(path, device="cpu")
-
-    def act(obs: np.ndarray) -> np.ndarray:
-        a, _ = model.predict(obs, deterministic=True)
-        return np.asarray(a, dtype=float)
-
-    return act
-
-
-def policy_observation(io: Any) -> np.ndarray:
-    """The environment's observation built from the receiver's own senses and estimate."""
-    js = io.joint_state()
-    tac = io.tactile()
-    est = io.latest
-    pose7 = np.zeros(7) if est is None else est.pose7()
-    return np.concatenate([js.q_rad, js.dq_radps,
-                           [float(tac.arm), float(tac.hand_other), float(tac.grip)],
-                           pose7]).astype(np.float32)
-
-
-def _policy_reach_class():
-    from fsm_handover.states.h2r._base import H2RState
-
-    class PolicyReach(H2RState):
-        """Reach driven by a policy (obs -> desired joint positions), same outcomes as Reach.
-
-        ``reached`` when the grip pad touches; ``wrong_contact`` on an arm or non-palm contact;
-        ``unreachable`` never (the timeout ends a policy that does not get there).
-        """
-
-        outcomes = ("reached", "unreachable", "wrong_contact")
-        failures = ("unreachable", "wrong_contact")
-
-        def __init__(self, policy: Callable[[np.ndarray], np.ndarray], name: str = "reach", *,
-                     period_s: float = 0.008, timeout_s: float = 8.0) -> None:
-            super().__init__(name, timeout_s=timeout_s)
-            self.policy = policy
-            self.period_s = float(period_s)
-            self._next = 0.0
-
-        def on_enter(self, ctx) -> None:
-            ctx.robot.perception_on(False)
-            ctx.robot.zero_load()
-            self._next = ctx.t_s
-
-        def step(self, ctx) -> str | None:
-            io = ctx.robot
-            tac = io.tactile()
-            if tac.arm or tac.hand_other:
-                return "wrong_contact"
-            if tac.grip:
-                return "reached"
-            if ctx.t_s >= self._next:
-                q_des = self.policy(policy_observation(io))
-                io.move_joints(q_des, self.period_s)
-                self._next = ctx.t_s + self.period_s
-            return None
-
-    return PolicyReach
-
-
-PolicyReach = _policy_reach_class()
