@@ -5,6 +5,7 @@ Importing this package registers the plugins: observer ``momentum``, ik ``clik_q
 admittance ``ode`` and ``qp``, controller ``joint_impedance`` and ``agent``.
 """
 
+from ._validate import as_selection
 from .admittance import (
     Admittance,
     AdmittanceOutput,
@@ -19,7 +20,7 @@ from .agent_controller import (
     MotionGoal,
 )
 from .assets_path import erd_robot_path, erd_share_dir, panda_urdf_path
-from .clik_qp import ClikOutput, ClikQP, ee_twist, pose_error_ee
+from .clik_qp import ClikOutput, ClikQP, RigidAxes, ee_twist, pose_error_ee
 from .joint_impedance import ImpedanceOutput, JointImpedance
 from .momentum_observer import MomentumObserver, ObserverOutput, deadzone
 from .robot_model import ModelTerms, RobotModel
@@ -41,8 +42,10 @@ __all__ = [
     "MomentumObserver",
     "MotionGoal",
     "ObserverOutput",
+    "RigidAxes",
     "RobotModel",
     "TrajectorySample",
+    "as_selection",
     "deadzone",
     "ee_twist",
     "erd_robot_path",

@@ -5,9 +5,6 @@ A frozen dataclass's generated ``__init__`` sets every field through
 records. :func:`fast_constructor` returns a function that builds the same object (same
 class, same field values, still frozen) by calling the slots' descriptors directly, about
 twice as fast. Only for records without ``__post_init__``, defaults or validation.
-
-:func:`unchecked` picks a part's unchecked twin of a public method (the inputs checked once
-per tick by the caller, the output's fields as a tuple instead of a record).
 """
 
 from __future__ import annotations
@@ -37,21 +34,3 @@ def fast_constructor(cls: type[T]) -> Callable[..., T]:
     make.__qualname__ = f"fast_{cls.__name__}"
     return make
 
-
-def unchecked(
-    part: object, cls: type, name: str, fields: tuple[str, ...] | None = None
-) -> Callable[..., Any]:
-    """``part._<name>``, the unchecked twin of ``cls.<name>``, if ``part`` keeps
-    ``cls.<name>``; else (a subclass overrides it) ``part.<name>`` itself, its record
-    unpacked into the tuple of ``fields`` when the twin returns a tuple (``fields`` given)."""
-    if getattr(type(part), name) is getattr(cls, name):
-        return getattr(part, "_" + name)
-    public = getattr(part, name)
-    if fields is None:
-        return public
-
-    def unpacked(*args: object) -> tuple:
-        out = public(*args)
-        return tuple(getattr(out, f) for f in fields)
-
-    return unpacked

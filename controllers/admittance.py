@@ -38,7 +38,7 @@ from fsm_handover.errors import ConfigError
 from fsm_handover.plugins import register
 
 from ._records import fast_constructor
-from ._validate import as_matrix6, as_selection, as_vector, positive
+from ._validate import as_matrix6, as_vector, positive
 
 DEFAULT_M_A = np.diag([15.0] * 3 + [0.5] * 3)
 DEFAULT_D_A = np.diag([30.0] * 3 + [1.0] * 3)
@@ -184,22 +184,17 @@ class Admittance:
 
         Args:
             T_plan: planned ee pose in the base frame (4, 4).
-            wrench_ee: wrench on the ee in ee axes ``[N, N, N, Nm, Nm, Nm]`` (6,)
-                (the observer's dead-zoned ``wrench_ee``).
-            S: selection, diagonal (6,) (array or list) or diagonal (6, 6), entries in [0, 1].
-        """
-        return _make_output(*self._step(T_plan, wrench_ee, selection_list(S)))
+            wrench_ee: wrench on the ee in ee axes ``[N, N, N, Nm, Nm, Nm]``, a float array
+                (6,) (the observer's dead-zoned ``wrench_ee``).
+            S: selection diagonal, 6 floats in [0, 1] (a list, or an array (6,)).
 
-    def _step(
-        self, T_plan: np.ndarray, wrench_ee: np.ndarray, s: list[float]
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        # step() with the selection already checked (6 floats in [0, 1]), the output's fields
-        # as a tuple
-        h = np.asarray(wrench_ee, dtype=float)
-        if h.shape != (6,):
-            raise ConfigError(f"expected wrench_ee of shape (6,), got {h.shape}", key="wrench_ee")
+        The inputs are not checked here: a goal's ``S`` is checked where it enters the stack
+        (:class:`MotionGoal`, or :func:`as_selection` for a raw value), the wrench comes from
+        the observer.
+        """
+        s = S if type(S) is list else np.asarray(S, dtype=float).tolist()
+        hl = wrench_ee.tolist()
         x, v = self._x, self._v
-        hl = h.tolist()
         if not (any(hl) or any(x) or any(v)):  # at rest, no wrench: nothing to integrate
             return self._idle(T_plan)
         if x[3] or x[4] or x[5]:
@@ -255,7 +250,7 @@ class Admittance:
         self._D_top[:] = (R[0], R[1], R[2], x[0], R[3], R[4], R[5], x[1], R[6], R[7], R[8], x[2])
         T_ref = T_plan.dot(self._D)
         out = np.array(x + v + twist)
-        return T_ref, out[:6], out[6:12], out[12:]
+        return _make_output(T_ref, out[:6], out[6:12], out[12:])
 
     def _rotation(self, r: float, p: float, y: float) -> tuple:
         """``(R(phi) as 9 floats, cos p, sin p, cos y, sin y)``, cached for the last ``phi``.
@@ -269,21 +264,9 @@ class Admittance:
         self._rot_cache = (r, p, y, val)
         return val
 
-    def _idle(self, T_plan: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _idle(self, T_plan: np.ndarray) -> AdmittanceOutput:
         z = np.zeros(18)
-        return np.array(T_plan, dtype=float), z[:6], z[6:12], z[12:]
-
-
-def selection_list(S: object) -> list[float]:
-    """The selection diagonal as 6 floats in [0, 1] (fast path for a (6,) array or list)."""
-    if type(S) is list and len(S) == 6:
-        if min(S) >= 0.0 and max(S) <= 1.0:
-            return S
-    elif isinstance(S, np.ndarray) and S.shape == (6,):
-        lst = S.tolist()
-        if min(lst) >= 0.0 and max(lst) <= 1.0:
-            return lst
-    return as_selection(S).tolist()
+        return _make_output(np.array(T_plan, dtype=float), z[:6], z[6:12], z[12:])
 
 
 _IDENTITY3 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)

@@ -23,15 +23,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from fsm_handover.errors import ConfigError
 from fsm_handover.plugins import register
 
-from ._records import fast_constructor, unchecked
+from ._records import fast_constructor
 from ._validate import positive
-from .admittance import Admittance, selection_list
-from .clik_qp import ClikQP, ee_twist_R
+from .admittance import Admittance
+from .clik_qp import ClikQP, RigidAxes
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,12 +86,8 @@ class AdmittanceQP:
                 f"admittance dt_s {self._adm.dt_s} differs from clik dt_s {clik.dt_s}", key="dt_s"
             )
         self._w_rigid = None if rigid_weight is None else positive(rigid_weight, "rigid_weight")
-        self._patterns: dict[tuple[bool, ...], _Pattern] = {}
-        # the filter's step without re-checking S, its output as a tuple
-        self._adm_step = unchecked(
-            self._adm, Admittance, "step", ("T_ref", "dx", "dxd", "twist_rel_ref")
-        )
-        self._by_s: dict[tuple[float, ...], _Pattern] = {}  # selection values -> pattern
+        self._patterns: dict[tuple[bool, ...], RigidAxes] = {}
+        self._by_s: dict[tuple[float, ...], RigidAxes] = {}  # selection values -> pattern
 
     @property
     def clik(self) -> ClikQP:
@@ -116,102 +111,39 @@ class AdmittanceQP:
         S: np.ndarray,
         twist_ff_base: np.ndarray | None = None,
     ) -> AdmittanceQPOutput:
-        """One step from joint positions ``q`` [rad].
+        """One step from joint positions ``q`` [rad]: the admittance, then the CLIK step.
 
         Args:
-            q: joint positions [rad] (n,).
+            q: joint positions [rad], a float array (n,).
             T_plan: planned ee pose in the base frame (4, 4).
-            wrench_ee: wrench on the ee, ee axes ``[N, Nm]`` (6,).
-            S: selection diagonal (6,) (1 compliant, 0 rigid) in the ee frame.
+            wrench_ee: wrench on the ee, ee axes ``[N, Nm]``, a float array (6,).
+            S: selection diagonal, 6 floats in [0, 1] (1 compliant, 0 rigid) in the ee
+                frame (a list or an array (6,)).
             twist_ff_base: optional planned twist ``[m/s, rad/s]`` in base axes (6,).
+
+        The inputs are checked where they enter the stack (:meth:`AgentController.tick`,
+        :class:`MotionGoal`), not here. Calls :meth:`Admittance.step` and
+        :meth:`ClikQP.step` (so a subclass overriding either is used).
         """
+        s = S if type(S) is list else np.asarray(S, dtype=float).tolist()
+        adm = self._adm.step(T_plan, wrench_ee, s)
+        s_key = tuple(s)
+        rigid = self._by_s.get(s_key)
+        if rigid is None:
+            rigid = self._pattern(s_key)
+        ik = self._clik.step(
+            q, adm.T_ref, twist_ff_base, twist_ff_ee=adm.twist_rel_ref, rigid=rigid
+        )
         return _make_output(
-            *self._step(self._clik.model._q(q), T_plan, wrench_ee, selection_list(S), twist_ff_base)
+            ik.dq_radps, ik.q_ref_rad, adm.T_ref, adm.dx, adm.dxd, ik.err_twist, rigid.mask
         )
 
-    def _step(
-        self,
-        q: np.ndarray,
-        T_plan: np.ndarray,
-        wrench_ee: np.ndarray,
-        s: list[float],
-        twist_ff_base: np.ndarray | None,
-    ) -> tuple:
-        # step() for a float array q of shape (n,) and the selection as 6 floats in [0, 1]
-        # (checked); the output's fields as a tuple
-        T_ref, dx, dxd, twist_rel = self._adm_step(T_plan, wrench_ee, s)
-        clik = self._clik
-        M_cur, J = clik._kin(q)
-        err = pin.log6(M_cur.inverse().homogeneous.dot(T_ref)).vector
-        v = clik._gain_vec * err
-        v += twist_rel
-        if twist_ff_base is not None:
-            v += ee_twist_R(M_cur.rotation, twist_ff_base)
-        s_key = tuple(s)
-        pattern = self._by_s.get(s_key)
-        if pattern is None:
-            pattern = self._pattern(s_key)
-        lb, ub = clik._bounds(q)
-        if pattern.rigid_idx is None:
-            P, c = clik.task_cost(q, J, v)
-            dq = clik.solve(P, c, lb, ub)
-        elif self._w_rigid is None:
-            rows_c, rows_r = pattern.compliant_rows, pattern.rigid_rows
-            P, c = clik.task_cost(q, J[rows_c], v[rows_c])
-            dq = clik.solve(P, c, lb, ub, A=J[rows_r], b=v[rows_r])
-        else:
-            w = pattern.weights(self._w_rigid)
-            P, c = clik.task_cost(q, J * w[:, None], v * w)
-            dq = clik.solve(P, c, lb, ub)
-        return dq, q + clik._dt_vec * dq, T_ref, dx, dxd, err, pattern.rigid_mask
-
-    def _pattern(self, s_key: tuple[float, ...]) -> _Pattern:
+    def _pattern(self, s_key: tuple[float, ...]) -> RigidAxes:
         key = tuple(si == 0.0 for si in s_key)
         pattern = self._patterns.get(key)
         if pattern is None:
-            pattern = self._patterns[key] = _Pattern(key)
+            pattern = self._patterns[key] = RigidAxes(key, self._w_rigid)
         if len(self._by_s) >= 256:  # S varies continuously: keep the cache small
             self._by_s.clear()
         self._by_s[s_key] = pattern
         return pattern
-
-
-class _Pattern:
-    """Index arrays of one rigid/compliant pattern (cached: S takes few distinct values)."""
-
-    __slots__ = (
-        "compliant_idx",
-        "rigid_idx",
-        "rigid_mask",
-        "perm",
-        "n_compliant",
-        "compliant_rows",
-        "rigid_rows",
-        "_weights",
-    )
-
-    def __init__(self, rigid: tuple[bool, ...]) -> None:
-        mask = np.array(rigid, dtype=bool)
-        mask.flags.writeable = False
-        self.rigid_mask = mask
-        self.rigid_idx = np.flatnonzero(mask) if mask.any() else None
-        self.compliant_idx = np.flatnonzero(~mask)
-        self.n_compliant = int(self.compliant_idx.size)
-        self.perm = np.concatenate((self.compliant_idx, np.flatnonzero(mask)))
-        # row selectors: a slice where the rows are contiguous (a view, no copy), else indices
-        self.compliant_rows = _rows(self.compliant_idx)
-        self.rigid_rows = _rows(np.flatnonzero(mask))
-        self._weights: dict[float, np.ndarray] = {}
-
-    def weights(self, w_rigid: float) -> np.ndarray:
-        w = self._weights.get(w_rigid)
-        if w is None:
-            w = self._weights[w_rigid] = np.where(self.rigid_mask, np.sqrt(w_rigid), 1.0)
-        return w
-
-
-def _rows(idx: np.ndarray) -> slice | np.ndarray:
-    """``slice(a, b)`` if ``idx`` is ``a, a+1, ..., b-1`` (selects the same rows), else ``idx``."""
-    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
-        return slice(int(idx[0]), int(idx[0]) + int(idx.size))
-    return idx

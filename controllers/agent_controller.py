@@ -29,7 +29,7 @@ from fsm_handover.errors import ConfigError, SolverError
 from fsm_handover.plugins import register
 from fsm_handover.sim_backends.base import JointState
 
-from ._records import fast_constructor, unchecked
+from ._records import fast_constructor
 from ._validate import as_selection, as_transform, one_of, positive
 from .admittance_qp import AdmittanceQP
 from .assets_path import panda_urdf_path
@@ -185,9 +185,11 @@ class AgentController:
         if ik.model is not model:
             raise ConfigError("ik must be built on the same RobotModel", key="ik")
         aqp = AdmittanceQP(ik) if admittance_qp is None else admittance_qp
-        if not isinstance(aqp, AdmittanceQP) or aqp.clik.model is not model:
+        if not isinstance(aqp, AdmittanceQP) or aqp.clik is not ik:
+            # one IK part in every mode (its gain is set per goal; an override is used)
             raise ConfigError(
-                "admittance_qp must be an AdmittanceQP on the same model", key="admittance_qp"
+                "admittance_qp must be an AdmittanceQP built on this controller's ik",
+                key="admittance_qp",
             )
         if impedance.n != model.nv:
             raise ConfigError(
@@ -197,29 +199,16 @@ class AgentController:
         if max(dts.values()) - min(dts.values()) > 1e-12:
             raise ConfigError(f"all parts must share one dt_s, got {dts}", key="dt_s")
         self._model = model
-        # q and dq are checked once per tick: the parts' unchecked steps (their outputs as
-        # tuples), unless a subclass overrides the public step
-        self._terms = unchecked(model, RobotModel, "terms")
-        self._imp_step = unchecked(
-            impedance, JointImpedance, "step", ("tau_Nm", "tau_unclipped_Nm", "saturated")
-        )
-        self._ik_step = unchecked(ik, ClikQP, "step", ("dq_radps", "q_ref_rad", "err_twist"))
         self._observer = observer
         self._ik = ik
         self._aqp = aqp
-        # S of a goal was checked by MotionGoal, the giver's is built here
-        self._aqp_step = unchecked(
-            aqp,
-            AdmittanceQP,
-            "step",
-            ("dq_radps", "q_ref_rad", "T_ref", "dx", "dxd", "err_twist", "rigid"),
-        )
         self._imp = impedance
         self._dt = ik.dt_s
         self._tau_source = one_of(tau_source, ("measured", "commanded"), "tau_source")
         self._posture = one_of(posture, ("initial", "keep"), "posture")
         self._default_gain = ik.gain
         self._n = model.nv
+        self._shape = (model.nv,)
         self._zeros = np.zeros(self._n)
         self.reset()
 
@@ -361,15 +350,24 @@ class AgentController:
 
     # ------------------------------------------------------------------ tick
     def tick(self, joint_state: JointState) -> np.ndarray:
-        """One control step: the joint torques to apply for the next period [Nm] (n,)."""
+        """One control step: the joint torques to apply for the next period [Nm] (n,).
+
+        The joint state is checked here, once, where it enters the stack (the parts take
+        float arrays of the right shape and do not check again).
+        """
         q = np.asarray(joint_state.q_rad, dtype=float)
         dq = np.asarray(joint_state.dq_radps, dtype=float)
-        if q.shape != (self._n,) or dq.shape != (self._n,):
+        if self._tau_source == "measured":
+            tau_applied = np.asarray(joint_state.tau_Nm, dtype=float)
+        else:
+            tau_applied = self._last_tau
+        if q.shape != self._shape or dq.shape != self._shape or tau_applied.shape != self._shape:
             raise ConfigError(
-                f"expected a JointState of {self._n} joints, got q {q.shape}, dq {dq.shape}",
+                f"expected a JointState of {self._n} joints, got q {q.shape}, dq {dq.shape}, "
+                f"tau {tau_applied.shape}",
                 key="joint_state",
             )
-        terms = self._terms(q, dq)
+        terms = self._model.terms(q, dq)
         if self._q_ref is None:
             self._q_ref = q.copy()
             if self._posture == "initial":
@@ -378,10 +376,6 @@ class AgentController:
             self._T_ref_last = self._T_hold
             if self._pending is not None:
                 self._start(self._pending)
-        if self._tau_source == "measured":
-            tau_applied = joint_state.tau_Nm
-        else:
-            tau_applied = self._last_tau
         obs = self._observer.update(q, dq, tau_applied, terms)
         t = self._k * self._dt
         traj = self._traj
@@ -399,7 +393,7 @@ class AgentController:
         try:
             if mode == "rigid":
                 S = _S_RIGID
-                dq_ref, q_next, err = self._ik_step(q_ref, T_plan, twist_ff)
+                ik = self._ik.step(q_ref, T_plan, twist_ff)
                 T_ref = T_plan
             else:
                 if mode == "compliant":
@@ -412,19 +406,20 @@ class AgentController:
                     s_x = 0.5 * (1.0 - (f_x > 0.0) + (f_x < 0.0))
                     S = _S_GIVER[s_x]
                     s_vals = [s_x, 0.0, 0.0, 0.0, 0.0, 0.0]
-                dq_ref, q_next, T_ref, _, _, err, _ = self._aqp_step(
-                    q_ref, T_plan, obs.wrench_ee, s_vals, twist_ff
-                )
-            self._q_ref = q_ref = q_next
+                ik = self._aqp.step(q_ref, T_plan, obs.wrench_ee, s_vals, twist_ff)
+                T_ref = ik.T_ref
+            dq_ref, err = ik.dq_radps, ik.err_twist
+            self._q_ref = q_ref = ik.q_ref_rad
         except SolverError:
             failed = True
             dq_ref, err, T_ref = self._zeros, np.full(6, np.nan), self._T_ref_last
         self._T_ref_last = T_ref
-        tau, _, saturated = self._imp_step(q, dq, q_ref, terms, dq_ref)
+        cmd = self._imp.step(q, dq, q_ref, terms, dq_ref)
+        tau = cmd.tau_Nm
         self._last_tau = tau
         self._status = _make_status(
             t, q_ref, dq_ref, T_plan, T_ref, terms.T_base_ee, err, S, obs,
-            tau, saturated, failed, done,
+            tau, cmd.saturated, failed, done,
         )  # fmt: skip
         self._k += 1
         return tau

@@ -35,7 +35,7 @@ import qpsolvers
 from fsm_handover.errors import ConfigError, SolverError
 from fsm_handover.plugins import register
 
-from ._records import fast_constructor, unchecked
+from ._records import fast_constructor
 from ._validate import as_vector, positive
 from .robot_model import RobotModel
 
@@ -123,8 +123,6 @@ class ClikQP:
                 f"model must be a RobotModel, got {type(model).__name__}", key="model"
             )
         self._model = model
-        # kinematics without re-checking q (unless a subclass overrides kinematics_se3)
-        self._kin = unchecked(model, RobotModel, "kinematics_se3")
         self._dt = positive(dt_s, "dt_s")
         self._dt_vec = np.full(model.nv, self._dt)  # array x array beats float x array
         self.gain = gain
@@ -337,29 +335,85 @@ class ClikQP:
 
     # ------------------------------------------------------------------ step
     def step(
-        self, q: np.ndarray, T_ref: np.ndarray, twist_ff_base: np.ndarray | None = None
+        self,
+        q: np.ndarray,
+        T_ref: np.ndarray,
+        twist_ff_base: np.ndarray | None = None,
+        *,
+        twist_ff_ee: np.ndarray | None = None,
+        rigid: RigidAxes | None = None,
     ) -> ClikOutput:
         """One CLIK step from joint positions ``q`` [rad] towards the pose ``T_ref`` (4, 4).
 
-        ``twist_ff_base``: optional feed-forward twist of the reference ``[v (m/s), w (rad/s)]``
-        in base axes at the ee origin (as :meth:`MinJerkSE3.sample` gives); it is rotated
-        into the ee frame.
+        Args:
+            q: joint positions [rad], a float array (n,) (checked once where the joint
+                state enters the stack, :meth:`AgentController.tick`; not again here).
+            T_ref: reference ee pose in the base frame (4, 4).
+            twist_ff_base: optional feed-forward twist of the reference ``[v (m/s),
+                w (rad/s)]`` in base axes at the ee origin (as :meth:`MinJerkSE3.sample`
+                gives); it is rotated into the ee frame.
+            twist_ff_ee: optional feed-forward twist already in ee axes ``[m/s, rad/s]``
+                (6,) (the admittance's relative twist).
+            rigid: ee axes held rigid (:class:`RigidAxes`): their task rows become
+                equalities (or heavily weighted rows); ``None``: every row in the cost.
         """
-        return _make_output(*self._step(self._model._q(q), T_ref, twist_ff_base))
-
-    def _step(
-        self, q: np.ndarray, T_ref: np.ndarray, twist_ff_base: np.ndarray | None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        # step() for a float array q of shape (n,); the output's fields as a tuple
-        M_cur, J = self._kin(q)
+        M_cur, J = self._model.kinematics_se3(q)
         err = pin.log6(M_cur.inverse().homogeneous.dot(T_ref)).vector
         v = self._gain_vec * err
+        if twist_ff_ee is not None:
+            v += twist_ff_ee
         if twist_ff_base is not None:
             v += ee_twist_R(M_cur.rotation, twist_ff_base)
-        P, c = self.task_cost(q, J, v)
         lb, ub = self._bounds(q)
-        dq = self.solve(P, c, lb, ub)
-        return dq, q + self._dt_vec * dq, err
+        if rigid is None or rigid.rigid_rows is None:
+            P, c = self.task_cost(q, J, v)
+            dq = self.solve(P, c, lb, ub)
+        elif rigid.weight is None:
+            rows_c, rows_r = rigid.compliant_rows, rigid.rigid_rows
+            P, c = self.task_cost(q, J[rows_c], v[rows_c])
+            dq = self.solve(P, c, lb, ub, A=J[rows_r], b=v[rows_r])
+        else:
+            w = rigid.row_weights
+            P, c = self.task_cost(q, J * w[:, None], v * w)
+            dq = self.solve(P, c, lb, ub)
+        return _make_output(dq, q + self._dt_vec * dq, err)
+
+
+class RigidAxes:
+    """Which ee axes a CLIK step holds rigid, and how (built once per pattern, then reused).
+
+    Args:
+        rigid: six flags, ``True`` for an axis held rigid (ee frame ``[x, y, z, rx, ry, rz]``).
+        weight: ``None`` to hold the rigid axes with equalities; a weight (> 0, unitless)
+            to put their rows in the cost with it instead (soft, never infeasible).
+
+    Attributes: ``mask`` (6,) bool (read-only); ``rigid_rows`` / ``compliant_rows``: row
+    selectors of the task (a slice where the rows are contiguous, else indices;
+    ``rigid_rows`` is ``None`` when no axis is rigid); ``row_weights`` (6,): ``sqrt(weight)``
+    on the rigid rows, 1 elsewhere (``None`` without a weight).
+    """
+
+    __slots__ = ("mask", "weight", "rigid_rows", "compliant_rows", "row_weights")
+
+    def __init__(self, rigid: tuple[bool, ...], weight: float | None = None) -> None:
+        mask = np.array(rigid, dtype=bool)
+        if mask.shape != (6,):
+            raise ConfigError(f"expected 6 flags, got shape {mask.shape}", key="rigid")
+        mask.flags.writeable = False
+        self.mask = mask
+        self.weight = None if weight is None else positive(weight, "rigid_weight")
+        self.rigid_rows = _rows(np.flatnonzero(mask)) if mask.any() else None
+        self.compliant_rows = _rows(np.flatnonzero(~mask))
+        self.row_weights = (
+            None if self.weight is None else np.where(mask, np.sqrt(self.weight), 1.0)
+        )
+
+
+def _rows(idx: np.ndarray) -> slice | np.ndarray:
+    """``slice(a, b)`` if ``idx`` is ``a, a+1, ..., b-1`` (selects the same rows), else ``idx``."""
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + int(idx.size))
+    return idx
 
 
 def ee_twist(T_base_ee: np.ndarray, twist_base: np.ndarray) -> np.ndarray:

@@ -125,26 +125,10 @@ class JointImpedance:
     ) -> ImpedanceOutput:
         """Torque command [Nm] from ``q`` [rad], ``dq`` [rad/s], ``q_ref`` [rad] (n,) and ``terms``.
 
-        ``dq_ref``: optional reference velocity [rad/s] (n,) for the damping term.
+        ``dq_ref``: optional reference velocity [rad/s] (n,) for the damping term. ``q`` and
+        ``dq`` must be float arrays of shape (n,) (the joint state is checked once where it
+        enters the stack, :meth:`AgentController.tick`; not again here).
         """
-        q = np.asarray(q, dtype=float)
-        dq = np.asarray(dq, dtype=float)
-        if q.shape != (self._n,) or dq.shape != (self._n,):
-            raise ConfigError(
-                f"expected q, dq of shape ({self._n},), got {q.shape}, {dq.shape}", key="q"
-            )
-        return _make_output(*self._step(q, dq, q_ref, terms, dq_ref))
-
-    def _step(
-        self,
-        q: np.ndarray,
-        dq: np.ndarray,
-        q_ref: np.ndarray,
-        terms: ModelTerms,
-        dq_ref: np.ndarray | None,
-    ) -> tuple[np.ndarray, np.ndarray, bool]:
-        # step() for float arrays q, dq already of shape (n,) (the controller's tick); the
-        # output's fields as a tuple
         # same operations as K_p (q_ref - q) - K_d (dq - dq_ref) + g + C dq, in place
         tau = np.subtract(q_ref, q)
         tau *= self._K_p
@@ -164,4 +148,4 @@ class JointImpedance:
             np.maximum(tau, prev - self._dtau_step, out=tau)
         saturated = raw.tolist() != tau.tolist()
         self._prev = tau
-        return tau.copy(), raw, saturated
+        return _make_output(tau.copy(), raw, saturated)

@@ -206,17 +206,14 @@ class MomentumObserver:
             tau_Nm: joint torques applied over the interval that ended at this sample [Nm]
                 (n,) (``JointState.tau_Nm``).
             terms: :meth:`RobotModel.terms` at ``(q, dq)``.
+
+        ``dq`` and ``tau_Nm`` must be float arrays of shape (n,): the joint state is checked
+        once where it enters the stack (:meth:`AgentController.tick`), not again here; only
+        the first update checks the per-joint settings against ``n``.
         """
-        dq = np.asarray(dq, dtype=float)
-        tau = np.asarray(tau_Nm, dtype=float)
-        n = dq.shape[0]
+        tau = tau_Nm
         if self._n is None:
-            self._check_sizes(n)
-        if dq.shape != (n,) or tau.shape != (n,) or n != self._n:
-            raise ConfigError(
-                f"expected dq and tau of shape ({self._n},), got {dq.shape} and {tau.shape}",
-                key="dq",
-            )
+            self._check_sizes(dq.shape[0])
         p = terms.M.dot(dq)
         beta = terms.C.T.dot(dq)
         beta -= terms.g
@@ -224,7 +221,7 @@ class MomentumObserver:
             beta -= self._F * dq
         if self._r is None:
             self._z = p  # p_0 + integral
-            self._r = np.zeros(n)
+            self._r = np.zeros(self._n)
         else:
             step = tau + self._u_prev
             step *= self._dt_vec

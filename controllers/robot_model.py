@@ -312,11 +312,11 @@ class RobotModel:
         return T, pin.getFrameJacobian(m, d, fid, _LOCAL)
 
     def kinematics_se3(self, q: np.ndarray) -> tuple[pin.SE3, np.ndarray]:
-        """Like :meth:`kinematics` but the pose as a ``pinocchio.SE3`` (cheaper to invert)."""
-        return self._kinematics_se3(self._q(q))
+        """Like :meth:`kinematics` but the pose as a ``pinocchio.SE3`` (cheaper to invert).
 
-    def _kinematics_se3(self, q: np.ndarray) -> tuple[pin.SE3, np.ndarray]:
-        # kinematics_se3() for a float array of shape (nq,) (the IK steps)
+        On the 1 kHz path: ``q`` [rad] must be a float array of shape (nq,) (checked once
+        where it enters the stack, :meth:`AgentController.tick`; not again here).
+        """
         m, d, fid = self._model, self._data, self._fid
         pin.computeJointJacobians(m, d, q)
         return pin.updateFramePlacement(m, d, fid), pin.getFrameJacobian(m, d, fid, _LOCAL)
@@ -339,11 +339,12 @@ class RobotModel:
         return pin.aba(self._model, self._data, self._q(q), self._v(dq), self._v(tau_Nm, "tau_Nm"))
 
     def terms(self, q: np.ndarray, dq: np.ndarray) -> ModelTerms:
-        """All dynamics terms (see :class:`ModelTerms`) at ``q`` [rad], ``dq`` [rad/s]."""
-        return self._terms(self._q(q), self._v(dq))
+        """All dynamics terms (see :class:`ModelTerms`) at ``q`` [rad], ``dq`` [rad/s].
 
-    def _terms(self, q: np.ndarray, dq: np.ndarray) -> ModelTerms:
-        # terms() for float arrays already of shape (nq,) and (nv,) (the controller's tick)
+        On the 1 kHz path: ``q`` and ``dq`` must be float arrays of shapes (nq,) and (nv,)
+        (checked once where the joint state enters the stack, :meth:`AgentController.tick`;
+        not again here).
+        """
         m, d, fid = self._model, self._data, self._fid
         pin.computeJointJacobians(m, d, q)
         T = pin.updateFramePlacement(m, d, fid).homogeneous

@@ -6,7 +6,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from fsm_handover.controllers import Admittance, giver_selection, rpy_matrix, rpy_rate_matrix
+from fsm_handover.controllers import (
+    Admittance,
+    MotionGoal,
+    as_selection,
+    giver_selection,
+    rpy_matrix,
+    rpy_rate_matrix,
+)
 from fsm_handover.errors import ConfigError
 from fsm_handover.frames import pose_from_xyz_rpy, rpy_to_R
 
@@ -115,16 +122,18 @@ def test_displacement_saturates(T_plan):
     assert out.dx[2] == pytest.approx(0.25)
 
 
-def test_constructor_and_step_validation():
-    """A non-PD M_a, an unstable dt, an S outside [0, 1] or a bad wrench raise ConfigError."""
+def test_constructor_and_selection_validation():
+    """A non-PD M_a or an unstable dt raise ConfigError; a selection outside [0, 1] or not
+    diagonal is refused where it enters the stack (as_selection, MotionGoal), not by step."""
     with pytest.raises(ConfigError, match="M_a"):
         Admittance(M_a=np.zeros(6))
     with pytest.raises(ConfigError, match="dt_s"):
         Admittance(dt_s=1.0)
-    adm = Admittance()
     with pytest.raises(ConfigError, match="S"):
-        adm.step(np.eye(4), np.zeros(6), np.full(6, 2.0))
-    with pytest.raises(ConfigError, match="wrench_ee"):
-        adm.step(np.eye(4), np.zeros(3), np.ones(6))
+        as_selection(np.full(6, 2.0))
     with pytest.raises(ConfigError, match="diagonal"):
-        adm.step(np.eye(4), np.zeros(6), np.ones((6, 6)))
+        as_selection(np.ones((6, 6)))
+    with pytest.raises(ConfigError, match="S"):
+        MotionGoal(np.eye(4), S=np.full(6, 2.0), mode="compliant")
+    np.testing.assert_array_equal(as_selection(np.diag([1.0, 0, 0, 0, 0, 0.5])),
+                                  [1.0, 0, 0, 0, 0, 0.5])

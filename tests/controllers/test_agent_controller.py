@@ -7,9 +7,12 @@ import pytest
 
 from fsm_handover import plugins
 from fsm_handover.controllers import (
+    Admittance,
     AdmittanceQP,
     AgentController,
+    ClikOutput,
     ClikQP,
+    ImpedanceOutput,
     JointImpedance,
     MomentumObserver,
     MotionGoal,
@@ -149,3 +152,96 @@ def test_for_panda_builds_a_working_controller(q_home):
     ac = AgentController.for_panda()
     tau = ac.tick(JointState(q_home, np.zeros(7), np.zeros(7)))
     np.testing.assert_allclose(tau, ac.model.gravity(q_home), atol=1e-9)
+
+
+class FrozenIK(ClikQP):
+    """A CLIK whose step is overridden: it calls the stock step, then commands no motion."""
+
+    calls = 0
+
+    def step(self, q, T_ref, twist_ff_base=None, **kwargs):
+        self.calls += 1
+        out = super().step(q, T_ref, twist_ff_base, **kwargs)
+        return ClikOutput(np.zeros_like(out.dq_radps), q.copy(), out.err_twist)
+
+
+class CountedAdmittance(Admittance):
+    """An admittance filter whose overridden step counts its calls."""
+
+    calls = 0
+
+    def step(self, T_plan, wrench_ee, S):
+        self.calls += 1
+        return super().step(T_plan, wrench_ee, S)
+
+
+class CountedAdmittanceQP(AdmittanceQP):
+    """An admittance QP whose overridden step counts its calls."""
+
+    calls = 0
+
+    def step(self, *args, **kwargs):
+        self.calls += 1
+        return super().step(*args, **kwargs)
+
+
+class OffsetImpedance(JointImpedance):
+    """A joint impedance whose overridden step adds 0.25 Nm to every joint's command."""
+
+    calls = 0
+
+    def step(self, q, dq, q_ref, terms, dq_ref=None):
+        self.calls += 1
+        out = super().step(q, dq, q_ref, terms, dq_ref)
+        self.last = out.tau_Nm + 0.25
+        return ImpedanceOutput(self.last, out.tau_unclipped_Nm, out.saturated)
+
+
+MODE_GOALS = {
+    # mode: (S, wrench on the ee in ee axes [N, Nm] while the goal runs)
+    "rigid": ((0.0,) * 6, None),
+    "compliant": ((1.0, 1.0, 1.0, 0.0, 0.0, 0.0), np.array([0.0, 0.0, -8.0, 0.0, 0.0, 0.0])),
+    "giver": ((0.0,) * 6, np.array([-8.0, 0.0, 0.0, 0.0, 0.0, 0.0])),
+}
+
+
+@pytest.mark.parametrize("mode", list(MODE_GOALS))
+def test_overridden_parts_are_used_in_every_mode(model, pin_arm, q_home, mode):
+    """Subclasses overriding ClikQP.step, Admittance.step, AdmittanceQP.step and
+    JointImpedance.step are called at every tick of the mode that uses them, and their
+    results are what the controller commands (a frozen IK holds q_ref in every mode)."""
+    ik = FrozenIK(model, dt_s=0.001, gain=10.0)
+    adm = CountedAdmittance(dt_s=0.001)
+    aqp = CountedAdmittanceQP(ik, adm)
+    imp = OffsetImpedance(dt_s=0.001)
+    ac = AgentController(model, MomentumObserver(dt_s=0.001), ik, imp, aqp)
+    arm = pin_arm(model, q_home)
+    run(ac, arm, 20)
+    q_ref0 = ac.status.q_ref_rad.copy()
+    T_goal = model.fk(q_home)
+    T_goal[:3, 3] += [0.0, 0.05, 0.0]
+    S, wrench = MODE_GOALS[mode]
+    ac.set_goal(MotionGoal(T_goal, S=S, mode=mode))
+    counts0 = (ik.calls, adm.calls, aqp.calls, imp.calls)
+    n = 400
+    run(ac, arm, n, wrench_ee=wrench)
+    ticks = [c - c0 for c, c0 in zip((ik.calls, adm.calls, aqp.calls, imp.calls), counts0,
+                                     strict=True)]
+    compliant = 0 if mode == "rigid" else n
+    assert ticks == [n, compliant, compliant, n]
+    assert not ac.status.qp_failed
+    np.testing.assert_array_equal(ac.status.q_ref_rad, q_ref0)  # the override's q_ref
+    np.testing.assert_array_equal(ac.status.dq_ref_radps, 0.0)
+    np.testing.assert_array_equal(ac.status.tau_Nm, imp.last)  # the override's torque
+    if mode == "giver":
+        assert ac.status.S[0] == 1.0  # the pull was felt: the compliant pattern ran
+    if mode != "rigid":
+        assert np.any(ac.status.T_ref != ac.status.T_plan)  # the admittance moved the ref
+
+
+def test_admittance_qp_must_share_the_controllers_ik(model):
+    """An admittance QP built on another ClikQP is refused (one IK part in every mode)."""
+    ik = ClikQP(model, dt_s=0.001)
+    with pytest.raises(ConfigError, match="admittance_qp"):
+        AgentController(model, MomentumObserver(dt_s=0.001), ik, JointImpedance(dt_s=0.001),
+                        AdmittanceQP(ClikQP(model, dt_s=0.001)))

@@ -1,7 +1,7 @@
-"""The controllers' 1 kHz fast paths give what their plain formulations give.
+"""The controllers' 1 kHz paths give what their plain formulations give.
 
-The hot path of :class:`AgentController` reuses buffers, caches and skips work; each
-check here compares a fast path with a direct computation (seeded random inputs).
+The parts' public steps reuse buffers, caches and skip work; each check here compares
+such a path with a direct computation (seeded random inputs).
 """
 
 from __future__ import annotations
@@ -135,8 +135,8 @@ def test_admittance_rotation_cache_matches_a_fresh_filter():
 
 
 def test_parts_that_override_step_are_used_by_the_controller():
-    """Subclasses that override ``step`` are called (not the unchecked fast paths) and, doing the
-    same computation, give the torques of the stock parts, bit for bit, in every mode."""
+    """Subclasses that override ``step`` are called in every mode (one public path per part)
+    and, doing the same computation, give the torques of the stock parts, bit for bit."""
     calls: dict[str, int] = {}
 
     def counted(cls: type) -> type:
@@ -179,7 +179,7 @@ def test_parts_that_override_step_are_used_by_the_controller():
         tau_custom = custom.tick(JointState(q.copy(), dq.copy(), tau.copy()))
         np.testing.assert_array_equal(tau_custom, tau_stock)
         tau = tau_stock + rng.normal(0.0, 0.5, 7)  # a torque the observer sees as external
-    assert calls["ClikQP"] >= 25
+    assert calls["ClikQP"] == 90  # rigid, compliant and giver ticks alike
     assert calls["AdmittanceQP"] >= 55
     assert calls["JointImpedance"] == 90
     assert calls["Admittance"] == calls["AdmittanceQP"]
