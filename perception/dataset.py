@@ -44,12 +44,11 @@ from __future__ import annotations
 import json
 import math
 import sys
-import time
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 
@@ -58,6 +57,9 @@ from fsm_handover.frames import inv_T, make_T, rot_z
 
 from ._validate import check_rgb
 from .detection import CLASSES, Detection
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
 from .synthetic_render import look_at
 
 TRAIN_FRACTION = 245.0 / 342.0
@@ -634,34 +636,27 @@ def augment(
 # ---------------------------------------------------------------------------------- writing
 
 
-class ProgressBar:
-    """A one-line progress bar on ``stream`` (default stderr); wall-clock, for display only."""
+def progress_bar(
+    total: int, desc: str = "", *, quiet: bool = False, stream: TextIO | None = None
+) -> tqdm:
+    """A tqdm progress bar of ``total`` steps labelled ``desc`` on ``stream`` (default: stderr).
 
-    def __init__(self, total: int, label: str = "", stream: TextIO | None = None, width: int = 30):
-        self.total = max(int(total), 1)
-        self.label = label
-        self.stream = stream if stream is not None else sys.stderr
-        self.width = width
-        self._t0 = time.perf_counter()
-        self.n = 0
+    It is off when ``quiet`` is set or when the stream is not a terminal (a log file, a
+    pipe, a captured test), so only an interactive user sees it; ``update()`` and
+    ``close()`` are then no-ops. Wall-clock, for display only.
+    """
+    from tqdm import tqdm
 
-    def update(self, n: int = 1) -> None:
-        """Advance by ``n`` and redraw."""
-        self.n += n
-        frac = min(self.n / self.total, 1.0)
-        fill = int(round(frac * self.width))
-        el = time.perf_counter() - self._t0
-        eta = el / frac - el if frac > 0 else 0.0
-        self.stream.write(
-            f"\r{self.label} [{'#' * fill}{'.' * (self.width - fill)}] "
-            f"{self.n}/{self.total} {el:5.1f} s (eta {eta:5.1f} s)"
-        )
-        self.stream.flush()
+    return tqdm(
+        total=max(int(total), 0),
+        desc=desc,
+        file=stream if stream is not None else sys.stderr,
+        disable=True if quiet else None,  # None: tqdm's own "off unless a TTY"
+    )
 
-    def close(self) -> None:
-        """End the line."""
-        self.stream.write("\n")
-        self.stream.flush()
+
+# the old name, kept for the importers that have not switched to progress_bar yet
+ProgressBar = progress_bar
 
 
 @dataclass(frozen=True)
@@ -701,7 +696,8 @@ def generate_dataset(
 ) -> DatasetSummary:
     """Render ``n_images`` samples into ``out_dir`` (layout in the module docstring).
 
-    ``seed`` fixes scenes, split and augmentations; ``generator``: reuse a
+    ``seed`` fixes scenes, split and augmentations; ``progress``: a progress bar on stderr
+    (shown only when stderr is a terminal, see :func:`progress_bar`); ``generator``: reuse a
     :class:`SceneGenerator` (default: one is built and closed).
     """
     n = int(n_images)
@@ -716,7 +712,7 @@ def generate_dataset(
     train, test = split_indices(n, split_rng, train_fraction)
     train_set = set(train)
     gen = generator if generator is not None else SceneGenerator()
-    bar = ProgressBar(n, "rendering") if progress else None
+    bar = progress_bar(n, "rendering", quiet=not progress)
     counts = {c: 0 for c in CLASSES}
     train_lines: list[str] = []
     test_lines: list[str] = []
@@ -743,11 +739,9 @@ def generate_dataset(
                     meta_f.write(json.dumps(meta) + "\n")
                 for d in s.truths:
                     counts[d.class_name] += 1
-                if bar is not None:
-                    bar.update()
+                bar.update()
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
         if generator is None:
             gen.close()
     (root / "train.txt").write_text("\n".join(train_lines) + "\n")

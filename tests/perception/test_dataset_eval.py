@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import io
 import json
+import sys
 
 import numpy as np
 import pytest
+from tqdm import tqdm
 
 from fsm_handover.cli import main
 from fsm_handover.errors import ConfigError
@@ -14,6 +17,7 @@ from fsm_handover.perception.dataset import (
     AUGMENTATIONS,
     augment,
     load_split,
+    progress_bar,
     read_voc,
     read_yolo,
     split_indices,
@@ -191,18 +195,47 @@ def test_cli_refuses_bad_input(argv, tmp_path, dataset, capsys):
     assert "error:" in capsys.readouterr().err
 
 
-def test_same_seed_same_dataset_with_a_progress_bar(tmp_path, capsys):
-    """Two runs with one seed write identical labels; the progress bar goes to stderr."""
+class _Terminal(io.StringIO):
+    """A text stream that says it is a terminal."""
+
+    def isatty(self) -> bool:
+        return True
+
+
+def test_same_seed_same_dataset_progress_bar_only_on_a_terminal(tmp_path, capsys, monkeypatch):
+    """Two runs with one seed write identical labels; the progress bar goes to stderr when it
+    is a terminal, and stays off when it is not."""
     texts = []
+    tty = _Terminal()
     for name in ("a", "b"):
-        assert main(["dataset", "--out", str(tmp_path / name), "--images", "2", "--seed", "9"]) == 0
+        with monkeypatch.context() as m:
+            if name == "a":
+                m.setattr(sys, "stderr", tty)
+            args = ["dataset", "--out", str(tmp_path / name), "--images", "2", "--seed", "9"]
+            assert main(args) == 0
         texts.append(
             sorted((p.name, p.read_text()) for p in (tmp_path / name / "labels").iterdir())
         )
-    err = capsys.readouterr().err
-    assert "rendering [" in err
-    assert "2/2" in err
+    assert "rendering" in tty.getvalue()
+    assert "2/2" in tty.getvalue()
+    assert "rendering" not in capsys.readouterr().err
     assert texts[0] == texts[1]
+
+
+def test_progress_bar_is_tqdm_off_when_quiet_or_not_a_terminal():
+    """progress_bar counts to its total on a terminal; quiet, or on a plain stream, it
+    writes nothing."""
+    shown, quiet, plain = _Terminal(), _Terminal(), io.StringIO()
+    for stream, kw in ((shown, {}), (quiet, {"quiet": True}), (plain, {})):
+        bar = progress_bar(3, "detecting", stream=stream, **kw)
+        for _ in range(3):
+            bar.update()
+        bar.close()
+    assert isinstance(bar, tqdm)
+    assert "detecting" in shown.getvalue()
+    assert "3/3" in shown.getvalue()
+    assert quiet.getvalue() == ""
+    assert plain.getvalue() == ""
 
 
 def test_evaluate_detector_and_table():
