@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from fsm_handover.errors import FsmHandoverError
-from fsm_handover.frames import make_T
+from fsm_handover.frames import make_T, quat_from_R
 
 from .detection import Detection
 from .object_color_detector import CLASS_COLORS, SKIN, ColorModel, hsv_image
@@ -96,9 +96,8 @@ class ObjectEstimate:
         return make_T(np.column_stack([x, np.cross(z, x), z]), self.p_base_obj_m)
 
     def pose7(self) -> np.ndarray:
-        """The paper's 7-D object pose: position [m] and quaternion ``(x, y, z, w)``."""
-        from fsm_handover.sim_backends.h2r_cell import quat_from_R
-
+        """The paper's 7-D object pose (7,): position [m] and quaternion ``(x, y, z, w)``
+        (:func:`~fsm_handover.frames.quat_from_R`, as in the reach environment's state)."""
         T = self.T_base_obj()
         return np.concatenate([T[:3, 3], quat_from_R(T[:3, :3])])
 
