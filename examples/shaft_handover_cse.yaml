@@ -1,5 +1,6 @@
 # Robot-to-robot handover of the CSE shaft (exhaust counter-rotating balance shaft).
 # Every key not given here takes its default (the papers' numbers): `fsm-handover schema`.
+kind: shaft_r2r
 name: shaft_handover_cse
 seed: 1
 episode_timeout_s: 60.0

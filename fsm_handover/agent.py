@@ -77,6 +77,7 @@ class Agent:
         self.name = name
         self.ctx = ctx
         self.machine = machine
+        self.fault: str | None = None  # set by the loop when a state raised
 
     @property
     def done(self) -> bool:

@@ -1,4 +1,4 @@
-"""The ``fsm-handover`` command line.
+"""The ``fsm-handover`` command line: the same commands for every scenario kind.
 
 Exit codes: 0 success, 1 a run that finished without success, 2 bad input (the message,
 naming the file and key, goes to stderr; no traceback).
@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from fsm_handover import __version__
 from fsm_handover.errors import ConfigError
@@ -28,70 +29,82 @@ def _add_set(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from fsm_handover.config import load_scenario
+    from fsm_handover.scenarios import kind_of, load_scenario
 
     sc = load_scenario(args.file, args.overrides)
-    g, r = sc.robots.giver.base.xyz_m, sc.robots.receiver.base.xyz_m
-    print(
-        f"{args.file}: valid scenario '{sc.name}' (seed {sc.seed}, backend {sc.backend.name}, "
-        f"shaft {sc.scene.shaft}, detector {sc.perception.detector.name}, giver at {list(g)}, "
-        f"receiver at {list(r)}, {len(args.overrides)} override(s))"
-    )
+    kind = kind_of(sc)
+    print(f"{args.file}: valid {kind.name} scenario '{sc.name}' ({kind.describe(sc)}, "
+          f"{len(args.overrides)} override(s))")
     return EXIT_OK
 
 
-def _print_summary(s: dict) -> None:
-    fin = s.get("finals", {})
-    print(
-        f"{s['scenario']} seed {s['seed']} ({s.get('shaft_type')}): {s['outcome'].upper()} "
-        f"in {s['duration_s']:.2f} s sim, {s['wall_s']:.1f} s wall (rtf {s['rtf']}), "
-        f"giver -> {fin.get('giver')}, receiver -> {fin.get('receiver')}"
-    )
-    rel = s.get("release_force_N")
-    rel_text = "-" if rel is None else f"{rel:.2f} N"
-    print(
-        f"  contact at {s['contact_time_s']} s, release force {rel_text}, peak force "
-        f"giver {s['peak_force_N'].get('giver')} N / receiver {s['peak_force_N'].get('receiver')}"
-        f" N, dropped {s['object_dropped']}, peak RSS {s['peak_rss_mb']} MB"
-    )
+def print_summary(s: dict) -> None:
+    """The common summary line of a run and the kind's own lines."""
+    from fsm_handover.scenarios import get_kind
+
+    finals = ", ".join(f"{k} -> {v}" for k, v in s["finals"].items())
+    print(f"{s['scenario']} ({s['kind']}) seed {s['seed']}: {s['outcome'].upper()} in "
+          f"{s['duration_s']:.2f} s sim, {s['wall_s']:.1f} s wall (rtf {s['rtf']}), {finals}, "
+          f"peak RSS {s['peak_rss_mb']} MB")
+    for line in get_kind(s["kind"]).summary_lines(s):
+        print(line)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from pathlib import Path
+    from fsm_handover.runner import OUTPUT_FILES, run_episode
+    from fsm_handover.scenarios import load_scenario
 
-    from fsm_handover.campaign_cli import is_h2r
-    from fsm_handover.config import load_scenario
-    from fsm_handover.runner import run_episode
-
-    if is_h2r(args.scenario):
-        from fsm_handover.h2r import cli_run
-
-        return cli_run(args.scenario, list(args.overrides), args.seed, args.out)
     overrides = list(args.overrides) + (["backend.gui=true"] if args.gui else [])
     sc = load_scenario(args.scenario, overrides)
-    out = Path(args.out) if args.out else Path("runs") / f"{sc.name}_seed{args.seed or sc.seed}"
-    res = run_episode(sc, seed=args.seed, out_dir=out, progress=True,
+    seed = sc.seed if args.seed is None else args.seed
+    out = Path(args.out) if args.out else Path("runs") / f"{sc.name}_seed{seed}"
+    res = run_episode(sc, seed=seed, out_dir=out, progress=True,
                       scenario_name=str(args.scenario))
-    _print_summary(res.summary)
-    print(f"  wrote {out}/trace.jsonl, summary.json, forces.png, timeline.png, machines.mmd")
+    print_summary(res.summary)
+    print(f"  wrote {out}/{', '.join(OUTPUT_FILES)}")
     return EXIT_OK if res.summary["success"] else EXIT_FAILED
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
-    from fsm_handover.campaign_cli import run_campaign_command
+    from fsm_handover.campaign import format_table, run_campaign
 
-    return run_campaign_command(args)
+    s = run_campaign(args.scenario, trials=args.trials, overrides=args.overrides,
+                     sweep=args.sweep, workers=args.workers, seed=args.seed, out_dir=args.out)
+    print(format_table(s))
+    d, w = s["duration_s"], s["wall_s"]
+    extra = "".join(f", {k} {v}" for k, v in s.items()
+                    if k in ("peak_force_N", "time_to_grasp_s", "human_contact_trials"))
+    print(f"duration median {d['median']} s, p95 {d['p95']} s; wall per trial median "
+          f"{w['median']} s{extra}")
+    out = args.out or f"runs/campaign_{Path(args.scenario).stem}"
+    print(f"wrote {out}/trials.jsonl and {out}/summary.json")
+    return EXIT_OK if s["success_rate"] == 1.0 else EXIT_FAILED
 
 
 def cmd_diagram(args: argparse.Namespace) -> int:
-    from fsm_handover.config import load_scenario, validate
     from fsm_handover.diagram import to_dot, to_mermaid
-    from fsm_handover.states.machines import giver_machine, receiver_machine
+    from fsm_handover.scenarios import default_scenario, get_kind, kinds, load_scenario
 
-    sc = load_scenario(args.scenario, args.overrides) if args.scenario else validate({})
-    machine = {"giver": giver_machine, "receiver": receiver_machine}[args.agent](sc)
-    print(to_mermaid(machine, title=args.agent) if args.format == "mermaid" else to_dot(machine),
-          end="")
+    if args.scenario:
+        scenarios = [load_scenario(args.scenario, args.overrides)]
+    else:
+        scenarios = [default_scenario(k) for k in ([args.kind] if args.kind else kinds())]
+    found = False
+    for sc in scenarios:
+        machines = get_kind(sc.kind).machines(sc)
+        if args.agent is not None and args.agent not in machines:
+            continue
+        for name, machine in machines.items():
+            if args.agent is not None and name != args.agent:
+                continue
+            found = True
+            title = f"{sc.kind}/{name}"
+            print(f"%% {title}" if args.format == "mermaid" else f"// {title}")
+            print(to_mermaid(machine, title=title) if args.format == "mermaid"
+                  else to_dot(machine), end="")
+    if not found:
+        raise ConfigError(f"no machine named {args.agent!r} in "
+                          f"{', '.join(sc.kind for sc in scenarios)}", key="--agent")
     return EXIT_OK
 
 
@@ -104,8 +117,6 @@ def cmd_plugins(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from fsm_handover.trace import read_trace
     from fsm_handover.viz import plot_forces, plot_timeline
 
@@ -125,12 +136,17 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def cmd_schema(args: argparse.Namespace) -> int:
     from fsm_handover.config import field_docs
+    from fsm_handover.scenarios import get_kind, kinds
 
-    for key, tp, default in field_docs():
-        print(f"{key:45s} {tp:32s} {default}")
+    if args.kind is None:
+        print("scenario kinds (every key of one: fsm-handover schema --kind KIND):")
+        for name in kinds():
+            print(f"  {name:12s} {(get_kind(name).__doc__ or '').strip().splitlines()[0]}")
+        return EXIT_OK
+    kind = get_kind(args.kind)
+    for key, tp, default, doc in field_docs(kind.schema):
+        print(f"{key:42s} {tp:30s} {default!s:28s} {doc}".rstrip())
     return EXIT_OK
-
-
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -155,7 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set(p)
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("campaign", help="run N seeded trials in worker processes")
+    p = sub.add_parser("campaign", help="run N seeded trials (per sweep value) in workers")
     p.add_argument("scenario", help="scenario YAML file")
     p.add_argument("--trials", type=int, default=10)
     p.add_argument("--workers", type=int, default=None, help="default: the number of cores")
@@ -166,10 +182,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set(p)
     p.set_defaults(func=cmd_campaign)
 
-    p = sub.add_parser("diagram", help="print a machine as Mermaid or Graphviz DOT")
-    p.add_argument("agent", choices=("giver", "receiver"))
+    p = sub.add_parser("diagram", help="print the machines as Mermaid or Graphviz DOT")
+    p.add_argument("scenario", nargs="?", default=None,
+                   help="scenario file whose machines to draw (default: every kind's)")
+    p.add_argument("--kind", default=None, help="only this scenario kind's machines")
+    p.add_argument("--agent", default=None, help="only this agent's machine")
     p.add_argument("--format", choices=("mermaid", "dot"), default="mermaid")
-    p.add_argument("--scenario", default=None, help="scenario whose limits to draw")
     _add_set(p)
     p.set_defaults(func=cmd_diagram)
 
@@ -185,7 +203,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     cli_perception.add_parsers(sub, _add_set)
 
-    p = sub.add_parser("schema", help="list every scenario key with its type and default")
+    p = sub.add_parser("schema", help="list the scenario kinds, or every key of one kind "
+                       "with its type, default and doc")
+    p.add_argument("--kind", default=None, help="the scenario kind")
     p.set_defaults(func=cmd_schema)
     return parser
 

@@ -42,7 +42,7 @@ def _cell_for(scenario_path: str | None, overrides: list[str]):
         if overrides:
             raise ConfigError("--set needs --scenario FILE", key="--set")
         return CellConfig()
-    from fsm_handover.config import load_scenario
+    from fsm_handover.scenarios import load_scenario
 
     return cell_config_for_scenario(load_scenario(scenario_path, overrides))
 

@@ -81,47 +81,13 @@ class CameraCfg:
     depth_noise_std_m: float = spec(0.0, lo=0.0, hi=0.1)
 
 
-# Giver: wrist camera above the box, looking down. Receiver: hand pointing down, its camera
-# about 0.3 m above where the giver's marker will be at the exchange.
-GIVER_Q0 = (0.7961, 0.0423, 0.0079, -1.7101, 0.0, 1.7524, 0.0186)
-RECEIVER_Q0 = (-0.0665, -0.0898, -0.1257, -1.4185, -0.0116, 1.3293, 0.591)
-
-
-@dataclass(frozen=True)
-class RobotCfg:
-    """One Panda arm of the cell."""
-
-    base: PoseCfg = spec(PoseCfg())
-    q0_rad: tuple[float, float, float, float, float, float, float] = GIVER_Q0
-    camera: CameraCfg = spec(CameraCfg())
-    grip_force_N: float = spec(30.0, lo=1.0, hi=140.0)
-
-
-@dataclass(frozen=True)
-class RobotsCfg:
-    """The two arms: the giver (D435-like camera) and the receiver (L515-like camera)."""
-
-    giver: RobotCfg = spec(RobotCfg(base=PoseCfg((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))))
-    receiver: RobotCfg = spec(
-        RobotCfg(
-            base=PoseCfg((1.1, 0.0, 0.0), (0.0, 0.0, 180.0)),
-            q0_rad=RECEIVER_Q0,
-            camera=CameraCfg(hfov_deg=70.0, rate_hz=5.0),
-            grip_force_N=60.0,
-        )
-    )
-
-
 @dataclass(frozen=True)
 class BackendCfg:
-    """The physics backend."""
+    """The physics backend (a kind may add its own keys)."""
 
     name: str = spec("pybullet", plugin="backend")
     gui: bool = False
     dt_s: float = spec(0.001, lo=1e-5, hi=0.01)
-    shaft_sleeping: bool = spec(
-        True, doc="a shaft at rest is deactivated until touched or moved (Bullet sleeping)"
-    )
 
 
 @dataclass(frozen=True)
@@ -194,95 +160,6 @@ class DetectorCfg:
     model_path: str = ""
     config_path: str = ""
     score_threshold: float = spec(0.5, lo=0.0, hi=1.0)
-
-
-ARUCO_DICTS = ("DICT_4X4_50", "DICT_4X4_100", "DICT_5X5_50", "DICT_6X6_50", "DICT_ARUCO_ORIGINAL")
-
-
-@dataclass(frozen=True)
-class MarkerCfg:
-    """The ArUco marker on the giver's hand and its stability test."""
-
-    dictionary: Literal[ARUCO_DICTS] = "DICT_4X4_50"  # type: ignore[valid-type]
-    id: int = spec(7, lo=0, hi=999)
-    length_m: float = spec(0.10, lo=0.01, hi=1.0)
-    stable_threshold_m: float = spec(0.005, lo=0.0, lo_open=True, hi=0.5)
-    hold_s: float = spec(0.5, lo=0.0, hi=30.0)
-    max_view_angle_deg: float = spec(
-        40.0, lo=1.0, hi=90.0, doc="only a marker facing the camera this squarely counts"
-    )
-
-
-@dataclass(frozen=True)
-class PerceptionCfg:
-    """Perception plugins."""
-
-    detector: DetectorCfg = spec(DetectorCfg())
-    marker: MarkerCfg = spec(MarkerCfg())
-    detect_retries: int = spec(3, lo=0, hi=20)
-    camera_calibration: str = spec(
-        "", doc="giver camera calibration YAML from `fsm-handover calibrate` ('' = renderer's K)"
-    )
-
-
-@dataclass(frozen=True)
-class HandoverCfg:
-    """Thresholds and limits of the physical exchange (defaults: the paper's)."""
-
-    contact_threshold_N: float = spec(-1.0, lo=-100.0, hi=0.0, doc="receiver f_z below this")
-    release_threshold_N: float = spec(-3.0, lo=-100.0, hi=0.0, doc="giver f_x below this")
-    approach_standoff_m: float = spec(
-        0.21, lo=0.05, hi=1.0, doc="receiver TCP start, from the giver TCP along the shaft axis"
-    )
-    approach_speed_mps: float = spec(0.05, lo=0.001, hi=0.5)
-    approach_travel_m: float = spec(0.16, lo=0.01, hi=1.0, doc="no contact after this travel")
-    pull_distance_m: float = spec(0.22, lo=0.01, hi=1.0)
-    pull_speed_mps: float = spec(0.06, lo=0.001, hi=0.5)
-    transport_speed_mps: float = spec(0.25, lo=0.01, hi=1.5)
-    tug_of_war_N: float = spec(40.0, lo=1.0, hi=500.0)
-    marker_timeout_s: float = spec(45.0, lo=0.1, hi=600.0)
-    hold_timeout_s: float = spec(30.0, lo=0.1, hi=600.0)
-
-
-SHAFTS = ("CSE", "CSI", "random")
-
-
-@dataclass(frozen=True)
-class SceneCfg:
-    """The cell: box on the table, the shaft inside it, and how roughly the box is placed.
-
-    Fault injection: ``shaft_present: false`` puts the shaft on the table out of the giver's
-    view (nothing to detect); ``occlude_marker: true`` hangs a plate between the receiver's
-    camera and the exchange pose of the marker (visual only, nothing collides with it).
-    """
-
-    shaft: Literal[SHAFTS] = "CSI"  # type: ignore[valid-type]
-    box: PoseCfg = spec(PoseCfg((0.40, 0.35, 0.0), (0.0, 0.0, 0.0)))
-    box_pose_error_m: float = spec(0.03, lo=0.0, hi=0.2, doc="true box offset, each of x, y")
-    box_yaw_error_deg: float = spec(15.0, lo=0.0, hi=180.0, doc="true box yaw offset")
-    shaft_margin_m: float = spec(0.03, lo=0.0, hi=0.2, doc="shaft placement margin in the box")
-    shaft_present: bool = True
-    occlude_marker: bool = False
-    exchange: PoseCfg = spec(
-        PoseCfg((0.55, 0.0, 0.35), (0.0, 90.0, -90.0)),
-        doc="giver TCP at the exchange, in its base: x_e down (the shaft vertical), z_e along -y",
-    )
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A whole scenario: cell, robots, control stack, perception, machines and limits."""
-
-    name: str = "scenario"
-    seed: int = spec(0, lo=0, hi=2**32 - 1)
-    episode_timeout_s: float = spec(60.0, lo=0.1, hi=3600.0)
-    backend: BackendCfg = spec(BackendCfg())
-    robots: RobotsCfg = spec(RobotsCfg())
-    controllers: ControllersCfg = spec(ControllersCfg())
-    fsm: FsmCfg = spec(FsmCfg())
-    perception: PerceptionCfg = spec(PerceptionCfg())
-    handover: HandoverCfg = spec(HandoverCfg())
-    scene: SceneCfg = spec(SceneCfg())
 
 
 # ---------------------------------------------------------------------------- validation
@@ -391,8 +268,8 @@ def _convert(ctx: _Ctx, key: str, tp: Any, value: Any, meta: Mapping[str, Any]) 
     raise TypeError(f"unsupported schema type {tp!r} at {key}")  # a bug in the schema
 
 
-def validate(data: Any, *, file: str | None = None, cls: type = Scenario) -> Any:
-    """Validate a parsed mapping into ``cls`` (default :class:`Scenario`)."""
+def validate(data: Any, *, cls: type, file: str | None = None) -> Any:
+    """Validate a parsed mapping into the schema dataclass ``cls``."""
     ctx = _Ctx(file)
     if data is None:
         raise ctx.fail("", "the file is empty; expected a mapping of scenario keys")
@@ -516,13 +393,6 @@ def read_yaml(path: str | Path) -> Any:
     return data
 
 
-def load_scenario(path: str | Path, overrides: Iterable[str] = ()) -> Scenario:
-    """Read, override and validate a scenario file."""
-    data = read_yaml(path)
-    data = apply_overrides(data, overrides, file=str(path))
-    return validate(data, file=str(path))
-
-
 def to_dict(cfg: Any) -> Any:
     """Plain-data (YAML/JSON-serialisable) form of a validated configuration."""
     if dataclasses.is_dataclass(cfg):
@@ -532,16 +402,19 @@ def to_dict(cfg: Any) -> Any:
     return cfg
 
 
-def field_docs(cls: type = Scenario, prefix: str = "") -> list[tuple[str, str, Any]]:
-    """``(key path, type, default)`` of every leaf key of the schema, for documentation."""
-    out: list[tuple[str, str, Any]] = []
+def field_docs(cls: type, prefix: str = "", default: Any = None
+               ) -> list[tuple[str, str, Any, str]]:
+    """``(key path, type, default, doc)`` of every leaf key of the schema ``cls``; nested
+    sections report the defaults their parent gives them (``default``: an instance)."""
+    out: list[tuple[str, str, Any, str]] = []
     hints = typing.get_type_hints(cls)
-    default = cls()
+    default = cls() if default is None else default
     for f in dataclasses.fields(cls):
         key = f"{prefix}{f.name}"
         tp = hints[f.name]
+        value = getattr(default, f.name)
         if dataclasses.is_dataclass(tp):
-            out.extend(field_docs(tp, key + "."))
+            out.extend(field_docs(tp, key + ".", value))
         else:
-            out.append((key, _type_name(tp), to_dict(getattr(default, f.name))))
+            out.append((key, _type_name(tp), to_dict(value), f.metadata.get("doc", "")))
     return out

@@ -1,4 +1,4 @@
-"""Plugin registries: states, controllers, perception plugins and backends, chosen by name.
+"""Plugin registries: scenario kinds, states, controllers, perception and backends, by name.
 
 Built-in plugins register with :func:`register`; third-party packages add theirs through
 the entry-point group ``fsm_handover.plugins``, whose entry points are loaded (imported) on
@@ -15,7 +15,8 @@ from typing import Any, TypeVar
 from fsm_handover.errors import PluginError
 
 ENTRY_POINT_GROUP = "fsm_handover.plugins"
-KINDS = ("state", "controller", "detector", "backend", "observer", "ik", "admittance")
+KINDS = ("scenario", "state", "controller", "detector", "backend", "observer", "ik",
+         "admittance")
 
 _REGISTRY: dict[str, dict[str, Any]] = {kind: {} for kind in KINDS}
 # Modules imported on first lookup so that the built-in plugins are registered.
@@ -24,6 +25,8 @@ _BUILTIN_MODULES = (
     "fsm_handover.perception",
     "fsm_handover.sim_backends",
     "fsm_handover.states",
+    "fsm_handover.scenarios.shaft_r2r",
+    "fsm_handover.scenarios.h2r",
 )
 _loaded = False
 

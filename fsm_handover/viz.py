@@ -1,9 +1,9 @@
 """Plots computed from trace records alone: the exchange forces and the state timeline.
 
-Signal names read here (written by the runner): ``wrench_ee_N`` (6-vector, estimated ee
-wrench in the ee frame), ``release_threshold_N`` (giver) and ``contact_threshold_N``
-(receiver) at ``t_s = 0``. The physical-exchange phase runs from the receiver's
-``contact`` transition to the end of the giver's ``release`` state (fingers open).
+Every kind's episode writes, at ``t_s = 0``, one ``force_panel`` signal per agent:
+``(signal name, component, threshold signal name, axis label)`` — the estimated force its
+machine thresholds (e.g. the giver's ``wrench_ee_N`` x component against
+``release_threshold_N``); :func:`plot_forces` draws one panel each.
 """
 
 from __future__ import annotations
@@ -62,30 +62,45 @@ def state_intervals(
     return out
 
 
+def force_panels(records: Sequence[Record]) -> list[tuple[str, str, int, str, str]]:
+    """``(agent, signal, component, threshold signal, label)`` of every ``force_panel``
+    signal in the trace (``component`` < 0: a scalar signal)."""
+    out = []
+    for r in records:
+        if isinstance(r, SignalRecord) and r.name == "force_panel":
+            signal, component, threshold, label = r.value
+            out.append((r.agent, str(signal), int(component), str(threshold), str(label)))
+    return out
+
+
 def plot_forces(records: Sequence[Record], path: str | Path) -> Path:
-    """Fig. 8 of the robot-to-robot paper: giver f_x and receiver f_z with thresholds."""
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    t_contact = first_transition(records, "receiver", "contact")
-    t_release = first_transition(records, "giver", source="release")
-    panels = (
-        ("giver", 0, r"$\hat f_{g,x}$ [N]", "release_threshold_N", "(a) giver"),
-        ("receiver", 2, r"$\hat f_{r,z}$ [N]", "contact_threshold_N", "(b) receiver"),
-    )
-    for ax, (agent, axis, ylabel, thr_name, title) in zip(axes, panels, strict=True):
-        t, w = signal_series(records, agent, "wrench_ee_N")
+    """Each agent's estimated force that its machine thresholds, with the threshold (Fig. 8
+    of the robot-to-robot paper for the shaft handover), one panel per ``force_panel``."""
+    panels = force_panels(records)
+    fig, axes = plt.subplots(max(1, len(panels)), 1, figsize=(8, 3 * max(1, len(panels))),
+                             sharex=True, squeeze=False)
+    marks = [tr for tr in (first_transition(records, "receiver", "contact"),
+                           first_transition(records, "giver", source="release")) if tr]
+    for i, (ax, (agent, name, comp, thr_name, label)) in enumerate(
+            zip(axes[:, 0], panels, strict=False)):
+        t, v = signal_series(records, agent, name)
         if t.size:
-            ax.plot(t, w[:, axis], lw=1.2, color="tab:blue")
-        _, thr = signal_series(records, agent, thr_name)
-        if thr.size:
+            ax.plot(t, v if comp < 0 else v[:, comp], lw=1.2, color="tab:blue")
+        t_thr, thr = signal_series(records, agent, thr_name)
+        if thr.size == 1:
             ax.axhline(float(thr[0]), ls="--", color="red", lw=1, label=f"threshold {thr[0]:g} N")
+        elif thr.size:
+            ax.step(t_thr, thr, where="post", ls="--", color="red", lw=1, label="threshold")
+        if thr.size:
             ax.legend(loc="best", fontsize=8)
-        for tr in (t_contact, t_release):
-            if tr is not None:
-                ax.axvline(tr.t_s, ls="--", color="k", lw=0.8)
-        ax.set_ylabel(ylabel)
-        ax.set_title(title, fontsize=9, loc="left")
+        for tr in marks:
+            ax.axvline(tr.t_s, ls="--", color="k", lw=0.8)
+        ax.set_ylabel(label)
+        ax.set_title(f"({chr(ord('a') + i)}) {agent}", fontsize=9, loc="left")
         ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("simulation time [s]")
+    if not panels:
+        axes[0, 0].set_title("no force panel in this trace", fontsize=9)
+    axes[-1, 0].set_xlabel("simulation time [s]")
     fig.tight_layout()
     out = Path(path)
     fig.savefig(out, dpi=110)

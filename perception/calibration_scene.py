@@ -378,7 +378,7 @@ def cell_config_for_scenario(scenario):
     """The backend cell the scenario's episodes run in (its cameras, their mounts, the arms),
     drawn for the scenario's own seed, so that the calibration is of the camera the
     pipeline uses."""
-    from fsm_handover.scene import cell_config, draw_episode
+    from fsm_handover.scenarios.shaft_r2r.cell import cell_config, draw_episode
 
     try:
         return cell_config(scenario, draw_episode(scenario, scenario.seed))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fsm_handover.config import Scenario
+from fsm_handover.scenarios.shaft_r2r.schema import ShaftScenario
 from fsm_handover.machine import Branch, StateMachine
 from fsm_handover.states.giver.detect import Detect
 from fsm_handover.states.giver.grasp import make_grasp
@@ -24,7 +24,7 @@ RECEIVER_FINALS = ("done", "marker_never_stable", "align_failed", "no_contact",
                    "grasp_failed", "object_lost", "giver_kept")
 
 
-def giver_machine(sc: Scenario) -> StateMachine:
+def giver_machine(sc: ShaftScenario) -> StateMachine:
     """Detect -> Grasp -> Transport -> Hold -> Release -> Retreat -> done."""
     h = sc.handover
     states = [
@@ -63,7 +63,7 @@ def giver_machine(sc: Scenario) -> StateMachine:
                         max_chain=sc.fsm.max_chain)
 
 
-def receiver_machine(sc: Scenario) -> StateMachine:
+def receiver_machine(sc: ShaftScenario) -> StateMachine:
     """WaitStableMarker -> Align -> ApproachUntilContact -> Close -> PullAway -> done."""
     h = sc.handover
     states = [

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fsm_handover.campaign import TrialJob, run_trials, summarize, trial_seeds
+from fsm_handover.scenarios import get_kind
 
 
 def fake_trial(job: TrialJob) -> dict:
@@ -41,7 +42,7 @@ def test_same_results_for_any_worker_count():
 def test_summary_counts_and_interval():
     """The summary counts outcomes and gives the rate with a Wilson interval around it."""
     trials = [fake_trial(TrialJob("x", s, i)) for i, s in enumerate(trial_seeds(2, 40))]
-    s = summarize(trials)
+    s = summarize(trials, get_kind("shaft_r2r"))
     wins = sum(t["success"] for t in trials)
     assert s["trials"] == 40
     assert s["success_rate"] == wins / 40

@@ -5,19 +5,22 @@ The full 50-trial campaigns are slow-marked (``pytest -m slow``); CI runs 5 tria
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
-from fsm_handover.campaign import TrialJob, run_trials, summarize, trial_seeds
-from fsm_handover.campaign_cli import r2r_trial
+from fsm_handover.campaign import TrialJob, run_trial, run_trials, summarize, trial_seeds
+from fsm_handover.scenarios import get_kind
 
-EXAMPLES = ("examples/shaft_handover_csi.yaml", "examples/shaft_handover_cse.yaml")
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = tuple(str(ROOT / "examples" / f"shaft_handover_{s}.yaml") for s in ("csi", "cse"))
 ROUGH = ("scene.box_pose_error_m=0.03", "scene.box_yaw_error_deg=15")
 
 
 def campaign(path: str, trials: int, seed: int) -> dict:
     jobs = [TrialJob(path, s, i, ROUGH) for i, s in enumerate(trial_seeds(seed, trials))]
-    results = run_trials(r2r_trial, jobs, workers=2, progress=False)
-    return {"summary": summarize(results), "trials": results}
+    results = run_trials(run_trial, jobs, workers=2, progress=False)
+    return {"summary": summarize(results, get_kind("shaft_r2r")), "trials": results}
 
 
 def check(c: dict, min_rate: float) -> None:
@@ -48,8 +51,8 @@ def test_same_results_for_any_worker_count():
     over = ("scene.shaft_present=false", "handover.marker_timeout_s=2", "episode_timeout_s=8")
     jobs = [TrialJob(EXAMPLES[0], s, i, over) for i, s in enumerate(trial_seeds(3, 3))]
     keys = ("seed", "outcome", "finals", "duration_s", "phase_durations_s", "events")
-    one = [{k: t[k] for k in keys} for t in run_trials(r2r_trial, jobs, workers=1,
+    one = [{k: t[k] for k in keys} for t in run_trials(run_trial, jobs, workers=1,
                                                         progress=False)]
-    two = [{k: t[k] for k in keys} for t in run_trials(r2r_trial, jobs, workers=2,
+    two = [{k: t[k] for k in keys} for t in run_trials(run_trial, jobs, workers=2,
                                                         progress=False)]
     assert one == two

@@ -7,15 +7,18 @@ import json
 import subprocess
 import sys
 import types
+from pathlib import Path
 
 import pytest
 
-from fsm_handover.config import load_scenario, validate
-from fsm_handover.runner import build_agents, run_episode
-from fsm_handover.scene import cell_config, draw_episode
+from fsm_handover.runner import OUTPUT_FILES, SUMMARY_CORE, run_episode
+from fsm_handover.scenarios import load_scenario, validate_scenario
+from fsm_handover.scenarios.shaft_r2r.build import build_agents
+from fsm_handover.scenarios.shaft_r2r.cell import cell_config, draw_episode
 from fsm_handover.trace import SignalRecord, TransitionRecord, read_trace
 
-EXAMPLE = "examples/shaft_handover_csi.yaml"
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = str(ROOT / "examples" / "shaft_handover_csi.yaml")
 FAST = ["handover.hold_timeout_s=4", "handover.marker_timeout_s=4", "episode_timeout_s=40"]
 
 
@@ -38,7 +41,7 @@ def test_no_explicit_communication():
     """Nothing reachable from one agent refers to the other agent, the backend or the truth."""
     from fsm_handover.plugins import get
 
-    sc = validate({"perception": {"detector": {"name": "color"}}})
+    sc = validate_scenario({"kind": "shaft_r2r", "perception": {"detector": {"name": "color"}}})
     backend = get("backend", "pybullet")(cell_config(sc, draw_episode(sc, 0)))
     try:
         giver, receiver = build_agents(sc, backend)
@@ -57,7 +60,8 @@ def test_no_explicit_communication():
 def nominal(tmp_path_factory):
     """The CSI example script run to its end, as a user would."""
     out = tmp_path_factory.mktemp("csi")
-    r = subprocess.run([sys.executable, "examples/shaft_handover_csi.py", "--out", str(out)],
+    r = subprocess.run([sys.executable, str(ROOT / "examples" / "shaft_handover_csi.py"), "--out",
+                        str(out)],
                        capture_output=True, text=True, timeout=900)
     return r, out
 
@@ -66,8 +70,8 @@ def test_example_script_writes_outputs(nominal):
     """The example exits 0 and writes trace, summary, plots and diagrams."""
     r, out = nominal
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "SUCCESS" in r.stdout
-    for name in ("trace.jsonl", "summary.json", "forces.png", "timeline.png", "machines.mmd"):
+    assert "success:" in r.stdout
+    for name in OUTPUT_FILES:
         assert (out / name).stat().st_size > 0, name
     records = read_trace(out / "trace.jsonl")
     agents = {rec.agent for rec in records if isinstance(rec, TransitionRecord)}
@@ -87,9 +91,9 @@ def test_nominal_handover_succeeds(nominal):
     assert s["release_force_N"] < -3.0
     assert s["contact_time_s"] is not None
     assert max(s["peak_force_N"].values()) <= 25.0
-    for key in ("scenario", "seed", "duration_s", "phase_durations_s", "contact_time_s",
-                "wall_s", "rtf", "peak_rss_mb"):
+    for key in (*SUMMARY_CORE, "contact_time_s"):
         assert s[key] is not None, key
+    assert s["kind"] == "shaft_r2r"
     assert s["peak_rss_mb"] <= 800
 
 
@@ -130,11 +134,12 @@ def test_no_shaft_detected():
 def test_controller_plugins_come_from_the_scenario():
     """The control stack is built from the plugins the scenario names; a misfit is refused."""
     from fsm_handover.errors import ConfigError
-    from fsm_handover.runner import build_controller
+    from fsm_handover.scenarios.shaft_r2r.build import build_controller
 
-    ctrl = build_controller(validate({"controllers": {"ik": {"solver": "osqp"}}}))
+    ctrl = build_controller(validate_scenario({"kind": "shaft_r2r",
+                                               "controllers": {"ik": {"solver": "osqp"}}}))
     assert type(ctrl).__name__ == "AgentController"
     for override, key in (({"admittance": {"name": "ode"}}, "controllers.admittance.name"),
                           ({"impedance": {"name": "agent"}}, "controllers.impedance.name")):
         with pytest.raises(ConfigError, match=key):
-            build_controller(validate({"controllers": override}))
+            build_controller(validate_scenario({"kind": "shaft_r2r", "controllers": override}))

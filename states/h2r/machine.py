@@ -46,7 +46,8 @@ TRANSITIONS: dict[tuple[str, str], str] = {
 
 
 def build_receiver_machine(params: Mapping[str, Mapping[str, Any]] | None = None,
-                           reach_state: Any | None = None) -> StateMachine:
+                           reach_state: Any | None = None, *, max_chain: int = 32
+                           ) -> StateMachine:
     """The receiver machine; ``params[state_name]`` are keyword arguments of that state;
     ``reach_state`` replaces the QP Reach (e.g. a policy reach, same outcomes)."""
     p = {k: dict(v) for k, v in (params or {}).items()}
@@ -61,4 +62,4 @@ def build_receiver_machine(params: Mapping[str, Mapping[str, Any]] | None = None
         SafeHold(**p.get("safe_hold", {})),
     ]
     return StateMachine(states, TRANSITIONS, initial="detect", final=("done", "failed"),
-                        name="receiver")
+                        name="receiver", max_chain=max_chain)

@@ -1,38 +1,47 @@
-"""Scenario file validation and the sweep parser."""
+"""Human-to-robot scenario files: validation and the sweep key check."""
+
+from pathlib import Path
 
 import pytest
 
+from fsm_handover.campaign import parse_sweep
 from fsm_handover.errors import ConfigError
-from fsm_handover.h2r import load_h2r_scenario, parse_sweep
+from fsm_handover.scenarios import load_scenario
 
-EXAMPLE = "examples/human_to_robot.yaml"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "human_to_robot.yaml"
 
 
 def test_example_is_valid():
     """The example scenario validates with its documented values."""
-    sc = load_h2r_scenario(EXAMPLE)
+    sc = load_scenario(EXAMPLE)
+    assert sc.kind == "h2r"
     assert sc.object == "bottle"
     assert sc.spawn.phi_deg == (255.0, 285.0)
+    assert sc.robots.receiver.camera.rate_hz == 10.0
 
 
 def test_bad_value_names_file_and_key():
     """An out-of-range tilt is refused naming the file and the key."""
     with pytest.raises(ConfigError) as e:
-        load_h2r_scenario(EXAMPLE, ["tilt_deg=120"])
+        load_scenario(EXAMPLE, ["tilt_deg=120"])
     assert "human_to_robot.yaml" in str(e.value)
     assert "tilt_deg" in str(e.value)
 
 
 def test_tilt_random_alias():
     """tilt_deg=random selects the random tilt mode (the sweep's value)."""
-    assert load_h2r_scenario(EXAMPLE, ["tilt_deg=random"]).tilt_mode == "random"
+    assert load_scenario(EXAMPLE, ["tilt_deg=random"]).tilt_mode == "random"
 
 
-def test_sweep_rejects_non_scalar_keys():
-    """--sweep refuses unknown keys and sections, accepts scalar keys."""
-    sc = load_h2r_scenario(EXAMPLE)
-    assert parse_sweep("human.approach_s=0.5,1", sc) == ("human.approach_s", ["0.5", "1"])
-    with pytest.raises(ConfigError):
-        parse_sweep("spawn=1,2", sc)
-    with pytest.raises(ConfigError):
+@pytest.mark.parametrize("example", ["human_to_robot.yaml", "shaft_handover_csi.yaml"])
+def test_sweep_rejects_non_scalar_keys(example):
+    """--sweep refuses unknown keys and sections, accepts scalar keys, for every kind."""
+    sc = load_scenario(EXAMPLE.parent / example)
+    assert parse_sweep("seed=1,2", sc) == ("seed", ["1", "2"])
+    assert parse_sweep("fsm.rate_hz=50, 100", sc) == ("fsm.rate_hz", ["50", "100"])
+    with pytest.raises(ConfigError, match="scalar keys only"):
+        parse_sweep("backend=1,2", sc)
+    with pytest.raises(ConfigError, match="unknown key"):
         parse_sweep("tilt=1,2", sc)
+    with pytest.raises(ConfigError, match="expects KEY=V1,V2"):
+        parse_sweep("seed", sc)

@@ -1,44 +1,74 @@
-"""A whole human-to-robot episode in the simulator."""
+"""Whole human-to-robot episodes and campaigns through the one loop and campaign."""
 
 import json
+from pathlib import Path
 
 import pytest
 
-from fsm_handover.h2r import load_h2r_scenario, run_h2r_episode, run_h2r_sweep
-from fsm_handover.trace import read_trace
+from fsm_handover import run_campaign, run_episode
+from fsm_handover.runner import OUTPUT_FILES, SUMMARY_CORE
+from fsm_handover.scenarios import load_scenario
+from fsm_handover.trace import SignalRecord, TransitionRecord, read_trace
 
-EXAMPLE = "examples/human_to_robot.yaml"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "human_to_robot.yaml"
 
 
-def test_episode_runs_to_an_outcome_and_writes_the_trace(tmp_path):
-    """One episode ends with a truth-judged outcome, a trace and a summary file."""
-    res = run_h2r_episode(load_h2r_scenario(EXAMPLE), 1, tmp_path)
-    assert res["outcome"] in {"success", "wrong_contact", "miss", "unreachable", "lost_track",
-                              "timeout_track", "timeout_reach", "timeout_detect", "fault",
-                              "episode_timeout", "timeout_grasp", "timeout_take_load"}
-    assert json.loads((tmp_path / "summary.json").read_text())["seed"] == 1
-    assert any(getattr(r, "agent", "") == "receiver" for r in read_trace(tmp_path / "trace.jsonl"))
+def test_episode_succeeds_and_writes_the_run_files(tmp_path):
+    """The example's episode hands the bottle over (judged from the truth) and writes the
+    six files of every run, with the common summary core."""
+    res = run_episode(load_scenario(EXAMPLE), seed=1, out_dir=tmp_path)
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["outcome"] == "success", s
+    assert s["finals"] == {"receiver": "done"}
+    assert s["human_contacts"] == []
+    assert s["wrong_contacts"] == []
+    assert s["human_release"] is not None
+    for key in SUMMARY_CORE:
+        assert key in s, key
+    assert s["kind"] == "h2r"
+    assert s["seed"] == 1
+    for name in OUTPUT_FILES:
+        assert (tmp_path / name).stat().st_size > 0, name
+    records = read_trace(tmp_path / "trace.jsonl")
+    assert records == res.records
+    assert {r.agent for r in records if isinstance(r, TransitionRecord)} == {"receiver",
+                                                                           "human"}
+    panels = [r for r in records if isinstance(r, SignalRecord) and r.name == "force_panel"]
+    assert [p.value[0] for p in panels] == ["load_N"]
+    assert "h2r/receiver" not in (tmp_path / "machines.mmd").read_text()  # titled by agent
+    assert "%% receiver" in (tmp_path / "machines.mmd").read_text()
 
 
 def test_same_seed_same_trace(tmp_path):
     """The same seed gives the same trace, record for record."""
-    sc = load_h2r_scenario(EXAMPLE, ["episode_timeout_s=4"])
-    run_h2r_episode(sc, 3, tmp_path / "a")
-    run_h2r_episode(sc, 3, tmp_path / "b")
-    assert read_trace(tmp_path / "a" / "trace.jsonl") == read_trace(tmp_path / "b" / "trace.jsonl")
+    sc = load_scenario(EXAMPLE, ["episode_timeout_s=4"])
+    a = run_episode(sc, seed=3).records
+    b = run_episode(sc, seed=3).records
+    assert a == b
+
+
+def test_episode_timeout_is_an_outcome():
+    """An episode that ends before the machine does is judged `episode_timeout`, the machine
+    stopped without a crash."""
+    s = run_episode(load_scenario(EXAMPLE, ["episode_timeout_s=1"]), seed=1).summary
+    assert s["outcome"] == "episode_timeout"
+    assert s["finals"] == {"receiver": None}
+    assert s["duration_s"] == pytest.approx(1.0, abs=2e-3)
 
 
 def test_load_felt_at_release_is_the_objects_weight():
     """The load the receiver's observer feels when it decides the human has let go matches
     the simulator's object weight within 10 % (a lying bottle, held off its grip point)."""
-    res = run_h2r_episode(load_h2r_scenario(EXAMPLE, ["tilt_deg=90"]), 213907198)
-    assert res["success"], res
-    w = res["object_weight_N"]
+    s = run_episode(load_scenario(EXAMPLE, ["tilt_deg=90"]), seed=213907198).summary
+    assert s["success"], s
+    w = s["object_weight_N"]
     assert w > 2.0
-    assert abs(res["load_at_release_N"] - w) <= 0.1 * w, res
+    assert abs(s["load_at_release_N"] - w) <= 0.1 * w, s
 
 
 def check_sweep(s: dict) -> None:
+    assert [g["params"]["tilt_deg"] for g in s["groups"]] == ["0", "30", "60", "90", "random"]
+    assert [g["paper_success_rate"] for g in s["groups"]] == [0.81, 0.77, 0.54, 0.0, 0.63]
     for g in s["groups"]:
         assert g["success_rate"] >= 0.9, g
         assert g["human_contact_trials"] == 0, g
@@ -48,13 +78,17 @@ def check_sweep(s: dict) -> None:
 
 def test_short_tilt_sweep_meets_the_targets(tmp_path):
     """5 trials per tilt (CI): >= 90 % success each, no human contact, median grasp time
-    <= 5 s of simulated time."""
-    check_sweep(run_h2r_sweep(EXAMPLE, [], "tilt_deg=0,30,60,90,random", 5, 2, 0, tmp_path,
-                              progress=False))
+    <= 5 s of simulated time; one trials.jsonl line per trial."""
+    s = run_campaign(EXAMPLE, trials=5, sweep="tilt_deg=0,30,60,90,random", workers=2,
+                     seed=0, out_dir=tmp_path, progress=False)
+    check_sweep(s)
+    lines = (tmp_path / "trials.jsonl").read_text().splitlines()
+    assert len(lines) == 25
+    assert json.loads((tmp_path / "summary.json").read_text())["groups"] == s["groups"]
 
 
 @pytest.mark.slow
 def test_tilt_sweep_meets_the_targets(tmp_path):
     """The original protocol, 100 trials per tilt (slow: about 27 min on 2 cores)."""
-    check_sweep(run_h2r_sweep(EXAMPLE, [], "tilt_deg=0,30,60,90,random", 100, 2, 0, tmp_path,
-                              progress=False))
+    check_sweep(run_campaign(EXAMPLE, trials=100, sweep="tilt_deg=0,30,60,90,random",
+                             workers=2, seed=0, out_dir=tmp_path, progress=False))

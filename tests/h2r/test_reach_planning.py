@@ -1,11 +1,15 @@
 """Grasp candidates of the reach and the kinematic rollout that picks among them."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from fsm_handover.agent import AgentContext
 from fsm_handover.errors import ConfigError
-from fsm_handover.h2r import _cell_config, build_receiver, load_h2r_scenario, sample_presentation
+from fsm_handover.scenarios import load_scenario
+from fsm_handover.scenarios.h2r.build import build_receiver, cell_config
+from fsm_handover.scenarios.h2r.presentation import sample_presentation
 from fsm_handover.sim_backends.h2r_cell import H2RCell, TactileReading
 from fsm_handover.states.h2r.agent import ReachLeg, ReachPreview, ReachStatus
 from fsm_handover.states.h2r.geometry import front_approach, front_approaches
@@ -13,7 +17,7 @@ from fsm_handover.states.h2r.reach import Reach
 from fsm_handover.states.h2r.reach_qp import ReachGoal
 from fsm_handover.states.h2r.tracker import ObjectEstimate
 
-EXAMPLE = "examples/human_to_robot.yaml"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "human_to_robot.yaml"
 
 
 def _score(n, u, u0, p, w=(1.0, 1.0, 0.3, 2.0, 0.0)):
@@ -48,10 +52,10 @@ def test_front_approaches_are_ranked_distinct_grasps_of_the_axis(u0):
 
 @pytest.fixture(scope="module")
 def agent():
-    sc = load_h2r_scenario(EXAMPLE)
+    sc = load_scenario(EXAMPLE)
     pres = sample_presentation(sc, 5)
-    cell = H2RCell(_cell_config(sc, pres, 5))
-    a, _ = build_receiver(sc, cell, 5)
+    cell = H2RCell(cell_config(sc, pres, 5))
+    a = build_receiver(sc, cell, 5).ctx.robot
     yield a
     cell.close()
 

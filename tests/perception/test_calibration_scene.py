@@ -9,7 +9,6 @@ import pybullet as p
 import pytest
 
 from fsm_handover.cli import main
-from fsm_handover.config import load_scenario
 from fsm_handover.errors import ConfigError
 from fsm_handover.frames import rpy_to_R
 from fsm_handover.perception import CameraCalibration, save_calibration
@@ -22,7 +21,8 @@ from fsm_handover.perception.calibration_scene import (
     face_plates,
     load_camera_model,
 )
-from fsm_handover.scene import GIVER_CAMERA_MOUNT
+from fsm_handover.scenarios import load_scenario
+from fsm_handover.scenarios.shaft_r2r.cell import GIVER_CAMERA_MOUNT
 from fsm_handover.sim_backends.cell_config import CellConfig
 from fsm_handover.sim_backends.pybullet_backend import PybulletBackend
 from fsm_handover.sim_backends.scene_extras import rpy_of

@@ -15,16 +15,17 @@ import numpy as np
 import pytest
 
 from fsm_handover.agent import AgentContext, Knowledge, Perception
-from fsm_handover.config import validate
 from fsm_handover.frames import make_T, rot_x, rot_y
 from fsm_handover.machine import StateMachine
 from fsm_handover.perception import StabilityMonitor
+from fsm_handover.scenarios import validate_scenario
 from fsm_handover.sim_backends.assets import SHAFT_SPECS
 from fsm_handover.sim_backends.base import JointState, RGBDFrame
 from fsm_handover.states.machines import giver_machine, receiver_machine
 from fsm_handover.trace import TraceRecorder
 
-SC = validate({"handover": {"hold_timeout_s": 5.0, "marker_timeout_s": 5.0}})
+SC = validate_scenario({"kind": "shaft_r2r",
+                        "handover": {"hold_timeout_s": 5.0, "marker_timeout_s": 5.0}})
 
 
 class FakeModel:

@@ -1,4 +1,4 @@
-"""Scenario -> simulated cell: seeded randomisation and the mapping onto the backend's config.
+"""Shaft scenario -> simulated cell: seeded randomisation and the mapping onto the backend's config.
 
 What is random (from the episode seed alone): the shaft type when ``scene.shaft`` is
 ``random``, the true box pose (the nominal pose plus an error of up to
@@ -20,8 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fsm_handover.config import CameraCfg, RobotCfg, Scenario
+from fsm_handover.config import CameraCfg
 from fsm_handover.frames import pose_from_xyz_rpy
+from fsm_handover.scenarios.shaft_r2r.schema import RobotCfg, ShaftScenario
 
 MARKER_XYZ_IN_HAND_M = (-0.045, 0.0, 0.0)
 MARKER_RPY_IN_HAND_RAD = (-math.pi / 2, 0.0, math.pi / 2)
@@ -30,6 +31,8 @@ RECEIVER_CAMERA_MOUNT = ((0.065, 0.0, 0.04), (0.0, 0.0, math.pi / 2))
 # a tray: its 5 cm walls stay below the Panda hand's underside (3.7 cm above the TCP) when
 # the fingers close on a shaft lying on the floor, wherever it lies
 BOX_INNER_SIZE_M = (0.40, 0.26, 0.05)
+# the Panda TCP (between the fingertips) in the hand frame [m]
+TCP_IN_HAND_M = 0.1034
 
 
 @dataclass(frozen=True)
@@ -43,7 +46,7 @@ class EpisodeDraw:
     shaft_xy_yaw_in_box: tuple[float, float, float]
 
 
-def draw_episode(sc: Scenario, seed: int) -> EpisodeDraw:
+def draw_episode(sc: ShaftScenario, seed: int) -> EpisodeDraw:
     """Draw the shaft type, the true box pose and the shaft placement from ``seed``."""
     rng = np.random.default_rng(seed)
     shaft = sc.scene.shaft if sc.scene.shaft != "random" else str(rng.choice(["CSE", "CSI"]))
@@ -102,7 +105,7 @@ def _robot(cfg: RobotCfg, model: str, seed: int, mount) -> object:
     )
 
 
-def cell_config(sc: Scenario, draw: EpisodeDraw) -> object:
+def cell_config(sc: ShaftScenario, draw: EpisodeDraw) -> object:
     """The backend's :class:`CellConfig` for scenario ``sc`` and the episode draw."""
     from fsm_handover.sim_backends.cell_config import CellConfig
 
@@ -129,22 +132,17 @@ def T_world_base(cfg: RobotCfg) -> np.ndarray:
     return pose_from_xyz_rpy(cfg.base.xyz_m, np.radians(cfg.base.rpy_deg))
 
 
-def apply_scene_options(sc: Scenario, backend: object) -> None:
+def apply_scene_options(sc: ShaftScenario, backend: object) -> None:
     """Fault-injection options of ``scene`` applied to a built pybullet cell."""
     from fsm_handover.frames import inv_T, make_T
 
     if not sc.scene.shaft_present:
         backend.set_body_pose("shaft", pose_from_xyz_rpy((-0.3, -0.6, 0.03), (0.0, 0.0, 0.0)))
     if sc.scene.occlude_marker:
-        import pybullet as p
+        from fsm_handover.sim_backends.occluder import add_visual_plate
 
         T_tcp = T_world_base(sc.robots.giver) @ pose_from_xyz_rpy(
             sc.scene.exchange.xyz_m, np.radians(sc.scene.exchange.rpy_deg))
-        T_hand = T_tcp @ inv_T(make_T(np.eye(3), (0.0, 0.0, 0.1034)))
+        T_hand = T_tcp @ inv_T(make_T(np.eye(3), (0.0, 0.0, TCP_IN_HAND_M)))
         p_marker = (T_hand @ np.array([*MARKER_XYZ_IN_HAND_M, 1.0]))[:3]
-        cid = backend.client_id
-        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[0.15, 0.15, 0.003],
-                                  rgbaColor=[0.3, 0.3, 0.3, 1.0], physicsClientId=cid)
-        p.createMultiBody(baseMass=0.0, baseVisualShapeIndex=vis,
-                          basePosition=(p_marker + np.array([0.0, 0.0, 0.12])).tolist(),
-                          physicsClientId=cid)
+        add_visual_plate(backend.client_id, p_marker + np.array([0.0, 0.0, 0.12]))

@@ -1,0 +1,203 @@
+"""Kind ``h2r``: the human-to-robot handover (a UR3 with an Allegro hand takes an object
+that a simulated human presents at a random pose and tilt).
+
+Schema in :mod:`.schema`, the seeded presentation in :mod:`.presentation`, the cell and the
+receiver in :mod:`.build`; the judge (from the simulator's truth, never the agent's belief)
+is :meth:`H2REpisode.finish`:
+
+- ``wrong_contact``: the robot touched the human, or touched the object with an arm link
+  before the grasp;
+- ``success``: the machine ended in ``done``, the human let go, the object is in the robot's
+  hand (touching it, not the floor);
+- ``miss``: the machine ended but the object is not in the hand;
+- otherwise the machine's failure (``lost_track``, ``unreachable``, ``timeout_<state>``, ...),
+  ``episode_timeout`` when the machine had not ended, ``fault`` when a state raised.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from fsm_handover import plugins
+from fsm_handover.scenarios import Episode, ScenarioKind
+from fsm_handover.scenarios.h2r.presentation import Presentation, sample_presentation
+from fsm_handover.scenarios.h2r.schema import HumanToRobotScenario
+from fsm_handover.trace import SignalRecord, TransitionRecord
+
+PAPER_SUCCESS = {"0": 0.81, "30": 0.77, "60": 0.54, "90": 0.0, "random": 0.63}
+GRIP_LINKS = ("palm_link", "grip_pad")
+ARM_LINKS = ("forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
+OUTCOMES = ("success", "wrong_contact", "miss", "unreachable", "lost_track", "timeout_detect",
+            "timeout_track", "timeout_reach", "timeout_grasp", "timeout_take_load",
+            "timeout_retract", "episode_timeout", "fault")
+GRAVITY_MPS2 = 9.81
+
+
+class H2REpisode(Episode):
+    """A built human-to-robot episode: the cell, the receiver and the truth bookkeeping."""
+
+    def __init__(self, sc: HumanToRobotScenario, cell: Any, receiver: Any,
+                 pres: Presentation) -> None:
+        super().__init__(cell, (receiver,))
+        self.sc, self.pres, self.receiver = sc, pres, receiver
+        self.human_contacts: set[str] = set()
+        self.wrong_contacts: set[str] = set()
+        self.human_phase = cell.human.phase
+        self._n = 0
+
+    def start(self, rec: Any) -> None:
+        rec.signal(0.0, "receiver", "force_panel",
+                   ("load_N", -1, "load_threshold_N", "load felt in the hand [N]"))
+
+    def sample(self, rec: Any, t_s: float) -> None:
+        cell, io, machine = self.backend, self.receiver.ctx.robot, self.receiver.machine
+        self.human_contacts.update(cell.truth.robot_contacts("human_hand"))
+        if (machine.active_path or "detect").split(".")[0] in ("detect", "track", "reach"):
+            for link in cell.truth.robot_contacts("object"):
+                if link not in GRIP_LINKS:
+                    self.wrong_contacts.add(link)
+        human = cell.human
+        if human.phase != self.human_phase:
+            rec(TransitionRecord(machine.tick_count, t_s, "human", self.human_phase,
+                                 human.phase_log[-1][2], human.phase))
+            self.human_phase = human.phase
+        if self._n % 10 == 0:
+            rec(SignalRecord(t_s, "receiver", "p_base_grip_m", cell.truth.T_base_grip()[:3, 3]))
+            rec(SignalRecord(t_s, "human", "support_N", human.support_N))
+            rec(SignalRecord(t_s, "receiver", "load_N", io.load_N()))
+            threshold = self.sc.states.load_fraction * io.class_mass_kg * GRAVITY_MPS2
+            rec(SignalRecord(t_s, "receiver", "load_threshold_N", threshold))
+        self._n += 1
+
+    def finish(self, rec: Any, timed_out: bool) -> tuple[str, dict[str, Any]]:
+        cell, agent = self.backend, self.receiver
+        ctx, machine, io = agent.ctx, agent.machine, agent.ctx.robot
+        if not machine.done and agent.fault is None:
+            machine.stop(ctx, "episode_timeout")
+        outcome_fsm = machine.outcome
+        held = cell.truth.robot_contacts("object")
+        hand_links = [n for n in held if n not in ARM_LINKS]
+        in_hand = bool(hand_links) and not cell.truth.object_touches("floor")
+        released = not cell.truth.human_holding()
+        bb = ctx.blackboard
+        failure = bb.get("failure")
+        if agent.fault:
+            outcome = "fault"
+        elif self.human_contacts or self.wrong_contacts:
+            outcome = "wrong_contact"
+        elif outcome_fsm == "done" and in_hand and released:
+            outcome = "success"
+        elif outcome_fsm == "done":
+            outcome = "miss"
+        elif failure:
+            state, reason = failure.split(":", 1)
+            outcome = {"dropped": "miss", "timeout": f"timeout_{state}"}.get(reason, reason)
+        else:
+            outcome = "episode_timeout"
+        t_det, t_grasp = bb.get("t_detected_s"), bb.get("t_grasped_s")
+        grip_err = None
+        if bb.get("goal") is not None:
+            grip_err = float(np.linalg.norm(cell.truth.T_base_grip()[:3, 3]
+                                            - cell.truth.p_base_grasp_m()))
+        pres = self.pres
+        fields = {
+            "failure": failure,
+            "fault": agent.fault,
+            "object": pres.object_name,
+            "tilt_deg": pres.tilt_deg,
+            "phi_deg": math.degrees(pres.phi_rad),
+            "theta_deg": math.degrees(pres.theta_rad),
+            "rho_m": pres.rho_m,
+            "t_detected_s": t_det,
+            "t_grasped_s": t_grasp,
+            # both times are whole machine ticks: rounded so that a difference of 5.00 s is
+            # 5.0 and not 5.000000000000001
+            "time_to_grasp_s": (round(t_grasp - t_det, 6) if (t_det is not None and t_grasp)
+                                else None),
+            "human_contacts": sorted(self.human_contacts),
+            "wrong_contacts": sorted(self.wrong_contacts),
+            "human_release": cell.human.release_reason,
+            "load_at_release_N": bb.get("load_N"),
+            "object_weight_N": cell.truth.object_weight_N(),
+            "object_in_hand_links": list(held),
+            "grip_to_grasp_m_end": grip_err,
+            "n_frames": io.n_frames,
+        }
+        return outcome, fields
+
+
+@plugins.register("scenario", "h2r")
+class HumanToRobot(ScenarioKind):
+    """Human-to-robot handover (UR3 + Allegro hand, a simulated human presenting)."""
+
+    name = "h2r"
+    schema = HumanToRobotScenario
+    settle_after_done_s = 0.0
+    outcomes = OUTCOMES
+
+    def normalize_overrides(self, overrides: list[str]) -> list[str]:
+        """``tilt_deg=random`` means ``tilt_mode=random`` (the tilt sweep's value); a number
+        sets ``tilt_mode=fixed``."""
+        out = []
+        for o in overrides:
+            key, _, val = o.partition("=")
+            if key.strip() == "tilt_deg" and val.strip() == "random":
+                out.append("tilt_mode=random")
+            elif key.strip() == "tilt_deg":
+                out.extend([o, "tilt_mode=fixed"])
+            else:
+                out.append(o)
+        return out
+
+    def build(self, sc: HumanToRobotScenario, seed: int) -> H2REpisode:
+        from fsm_handover.scenarios.h2r.build import build_receiver, cell_config
+        from fsm_handover.sim_backends.h2r_cell import H2RCell
+
+        pres = sample_presentation(sc, seed)
+        cell = H2RCell(cell_config(sc, pres, seed), gui=sc.backend.gui)
+        try:
+            receiver = build_receiver(sc, cell, seed)
+        except BaseException:
+            cell.close()
+            raise
+        return H2REpisode(sc, cell, receiver, pres)
+
+    def machines(self, sc: HumanToRobotScenario) -> dict[str, Any]:
+        from fsm_handover.scenarios.h2r.build import build_receiver_machine_for
+
+        return {"receiver": build_receiver_machine_for(sc)}
+
+    def describe(self, sc: HumanToRobotScenario) -> str:
+        tilt = "random 0-90" if sc.tilt_mode == "random" else f"{sc.tilt_deg:g}"
+        return (f"seed {sc.seed}, object {sc.object}, tilt {tilt} deg, detector "
+                f"{sc.perception.detector.name}, reach {sc.controllers.reach}")
+
+    def summary_lines(self, s: Mapping[str, Any]) -> list[str]:
+        ttg = s["time_to_grasp_s"]
+        return [f"  {s['object']} at tilt {s['tilt_deg']:.0f} deg; detection -> grasp "
+                f"{'-' if ttg is None else f'{ttg:.2f} s'} (simulated); failure "
+                f"{s['failure']}; human contacts {len(s['human_contacts'])}; human let go: "
+                f"{s['human_release']}"]
+
+    def group_fields(self, key: str, value: str) -> dict[str, Any]:
+        if key != "tilt_deg":
+            return {}
+        try:
+            label = f"{float(value):g}"
+        except ValueError:
+            label = value
+        return {"paper_success_rate": PAPER_SUCCESS.get(label)}
+
+    def campaign_fields(self, trials: list[dict[str, Any]]) -> dict[str, Any]:
+        ttg = [t["time_to_grasp_s"] for t in trials if t.get("time_to_grasp_s") is not None]
+        return {
+            "time_to_grasp_s": float(np.median(ttg)) if ttg else None,
+            "human_contact_trials": sum(1 for t in trials if t.get("human_contacts")),
+        }
+
+
+__all__ = ["H2REpisode", "HumanToRobot", "HumanToRobotScenario"]

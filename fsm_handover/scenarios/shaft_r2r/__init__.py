@@ -1,0 +1,131 @@
+"""Kind ``shaft_r2r``: the robot-to-robot shaft handover between two Franka Panda arms.
+
+Schema in :mod:`.schema`, the cell (seeded draw of the box and shaft, the backend's cell
+config, fault-injection options) in :mod:`.cell`, the agents in :mod:`.build`, the judge
+from the simulator's truth in :mod:`.judge`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from fsm_handover import plugins
+from fsm_handover.scenarios import Episode, ScenarioKind
+from fsm_handover.scenarios.shaft_r2r.judge import OUTCOMES, HandoverMonitor, judge
+from fsm_handover.scenarios.shaft_r2r.schema import ShaftScenario
+from fsm_handover.trace import Record, SignalRecord, TransitionRecord
+
+
+class ShaftEpisode(Episode):
+    """A built shaft-handover episode: the two-Panda cell, giver and receiver, the monitor."""
+
+    def __init__(self, sc: ShaftScenario, backend: Any, agents: tuple, draw: Any) -> None:
+        super().__init__(backend, agents)
+        self.sc, self.draw = sc, draw
+        self.monitor = HandoverMonitor(backend.truth, tug_limit_N=sc.handover.tug_of_war_N)
+        self.peak_N = {a.name: 0.0 for a in agents}
+        giver = agents[0]
+
+        def on_release(r: Record) -> None:  # judged from the truth at that instant
+            if isinstance(r, TransitionRecord) and r.agent == "giver" and r.outcome == "pulled":
+                self.monitor.giver_opened()
+
+        giver.machine.add_listener(on_release)
+
+    def start(self, rec: Any) -> None:
+        h = self.sc.handover
+        rec.signal(0.0, "giver", "release_threshold_N", h.release_threshold_N)
+        rec.signal(0.0, "receiver", "contact_threshold_N", h.contact_threshold_N)
+        # what forces.png draws: the component of the estimated ee wrench each machine
+        # thresholds, with its threshold signal
+        rec.signal(0.0, "giver", "force_panel", ("wrench_ee_N", 0, "release_threshold_N",
+                                                 r"$\hat f_{g,x}$ [N]"))
+        rec.signal(0.0, "receiver", "force_panel", ("wrench_ee_N", 2, "contact_threshold_N",
+                                                    r"$\hat f_{r,z}$ [N]"))
+
+    def sample(self, rec: Any, t_s: float) -> None:
+        self.monitor.sample(t_s)
+        for a in self.agents:
+            w = a.ctx.control.wrench_ee
+            self.peak_N[a.name] = max(self.peak_N[a.name], float(np.linalg.norm(w[:3])))
+            rec.records.append(SignalRecord(t_s, a.name, "wrench_ee_N", w))
+            rec.records.append(SignalRecord(t_s, a.name, "gripper_width_m",
+                                            a.ctx.robot.gripper.width_m))
+            rec.records.append(SignalRecord(t_s, a.name, "state", a.machine.active_path or ""))
+
+    def finish(self, rec: Any, timed_out: bool) -> tuple[str, dict[str, Any]]:
+        m = self.monitor
+        m.sample(self.backend.t_s)
+        finals = {a.name: a.machine.outcome for a in self.agents}
+        contact = next((r for r in rec.transitions
+                        if r.agent == "receiver" and r.outcome == "contact"), None)
+        fields = {
+            "shaft_type": self.draw.shaft_type,
+            "peak_force_N": {k: round(v, 3) for k, v in self.peak_N.items()},
+            "release_force_N": self.agents[0].ctx.blackboard.get("release_force_N"),
+            "contact_time_s": None if contact is None else contact.t_s,
+            "object_dropped": m.dropped,
+            "collisions": [list(c) for c in m.collisions],
+            "max_internal_force_N": round(m.max_internal_N, 3),
+            "shaft_contacts": [[t_, list(c)] for t_, c in m.contact_log],
+        }
+        return judge(m, finals, timed_out), fields
+
+
+@plugins.register("scenario", "shaft_r2r")
+class ShaftR2R(ScenarioKind):
+    """Robot-to-robot shaft handover (two Pandas, wrist cameras, ArUco marker)."""
+
+    name = "shaft_r2r"
+    schema = ShaftScenario
+    settle_after_done_s = 0.5
+    outcomes = OUTCOMES
+
+    def build(self, sc: ShaftScenario, seed: int) -> ShaftEpisode:
+        from fsm_handover.scenarios.shaft_r2r.build import build_agents
+        from fsm_handover.scenarios.shaft_r2r.cell import (
+            apply_scene_options,
+            cell_config,
+            draw_episode,
+        )
+
+        draw = draw_episode(sc, seed)
+        backend = plugins.get("backend", sc.backend.name, key="backend.name")(
+            cell_config(sc, draw))
+        try:
+            apply_scene_options(sc, backend)
+            agents = build_agents(sc, backend)
+        except BaseException:
+            backend.close()
+            raise
+        return ShaftEpisode(sc, backend, agents, draw)
+
+    def machines(self, sc: ShaftScenario) -> dict[str, Any]:
+        from fsm_handover.states.machines import giver_machine, receiver_machine
+
+        return {"giver": giver_machine(sc), "receiver": receiver_machine(sc)}
+
+    def describe(self, sc: ShaftScenario) -> str:
+        g, r = sc.robots.giver.base.xyz_m, sc.robots.receiver.base.xyz_m
+        return (f"seed {sc.seed}, backend {sc.backend.name}, shaft {sc.scene.shaft}, detector "
+                f"{sc.perception.detector.name}, giver at {list(g)}, receiver at {list(r)}")
+
+    def summary_lines(self, s: Mapping[str, Any]) -> list[str]:
+        rel = s.get("release_force_N")
+        rel_text = "-" if rel is None else f"{rel:.2f} N"
+        pk = s["peak_force_N"]
+        return [f"  shaft {s['shaft_type']}, contact at {s['contact_time_s']} s, release force "
+                f"{rel_text}, peak estimated force giver {pk.get('giver')} N / receiver "
+                f"{pk.get('receiver')} N, dropped {s['object_dropped']}"]
+
+    def campaign_fields(self, trials: list[dict[str, Any]]) -> dict[str, Any]:
+        from fsm_handover.stats import median_max
+
+        peaks = [max(t["peak_force_N"].values()) for t in trials if t.get("peak_force_N")]
+        return {"peak_force_N": median_max(peaks)}
+
+
+__all__ = ["ShaftEpisode", "ShaftR2R", "ShaftScenario"]
