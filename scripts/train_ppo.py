@@ -1,4 +1,4 @@
-"""Train a PPO reach policy on fsm_handover.rl:HandoverReachEnv (not run in CI).
+"""Train a PPO reach policy on fsm_handover.scenarios.h2r.env:HandoverReachEnv (not run in CI).
 
 Needs the ``rl`` extra (stable-baselines3, gymnasium)::
 
@@ -28,7 +28,7 @@ def main() -> None:
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
 
-    from fsm_handover.rl import HandoverReachEnv
+    from fsm_handover.scenarios.h2r.env import HandoverReachEnv
 
     tilt = None if args.tilt == "random" else float(args.tilt)
     env = make_vec_env(lambda: HandoverReachEnv(args.object, tilt), n_envs=args.envs,

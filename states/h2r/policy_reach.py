@@ -1,8 +1,9 @@
 """PolicyReach: the reach driven by a trained policy instead of the QP (the original work's PPO).
 
 A policy maps the reach environment's observation (:func:`policy_observation`, the state of
-:class:`fsm_handover.rl.HandoverReachEnv`, built here from the receiver's own senses and its
-object estimate, never from the simulator's truth) to desired joint positions [rad] (6,),
+:class:`fsm_handover.scenarios.h2r.env.HandoverReachEnv`, built here from the receiver's own
+senses and its object estimate, never from the simulator's truth) to desired joint positions
+[rad] (6,),
 sent every ``period_s`` (the environment's 125 Hz) as a short joint motion.
 
 It plugs into the receiver machine in place of :class:`~.reach.Reach`

@@ -9,7 +9,7 @@ The goal is frozen from the estimate that ended Track (the human holds still); b
 (``approach="front"``) the palm faces the object from the robot's side, with the hand's roll
 about the axis chosen by :func:`~.geometry.front_approach`, and the grasp point is moved
 ``shift_m`` along the axis away from the human's hand. A trained policy can replace the QP:
-see :mod:`fsm_handover.rl` (``PolicyReach``).
+see :mod:`fsm_handover.states.h2r.policy_reach` (``PolicyReach``).
 """
 
 from __future__ import annotations

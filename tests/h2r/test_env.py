@@ -3,7 +3,7 @@
 import numpy as np
 from gymnasium.utils.env_checker import check_env
 
-from fsm_handover.rl import HandoverReachEnv
+from fsm_handover.scenarios.h2r.env import HandoverReachEnv
 
 
 def test_env_checker_passes():

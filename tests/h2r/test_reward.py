@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fsm_handover.rl import RewardWeights, reward_terms
+from fsm_handover.scenarios.h2r.env import RewardWeights, reward_terms
 
 
 def test_distance_term_is_minus_the_distance():

@@ -1,7 +1,7 @@
 """The original work's reach as a Gymnasium environment and its reward (the policy Reach state,
-``PolicyReach``, is in :mod:`fsm_handover.states.h2r.policy_reach`, imported here).
+``PolicyReach``, is in :mod:`fsm_handover.states.h2r.policy_reach`).
 
-``HandoverReachEnv`` (``fsm_handover.rl:HandoverReachEnv``) has the paper's
+``HandoverReachEnv`` (``fsm_handover.scenarios.h2r.env:HandoverReachEnv``) has the paper's
 
 - **state** (22,): UR3 joint positions (6) [rad] and velocities (6) [rad/s], the link-collision
   flag ``c_link``, the hand-collision flag ``c_hand`` (a hand part other than the palm touches),
@@ -29,11 +29,6 @@ from typing import Any
 import numpy as np
 
 from fsm_handover.errors import ConfigError
-from fsm_handover.states.h2r.policy_reach import (  # noqa: F401  (re-exported)
-    PolicyReach,
-    load_policy,
-    policy_observation,
-)
 
 DISTANCE_THRESHOLD_M = 0.09
 
