@@ -3,8 +3,7 @@
 A policy maps the reach environment's observation (:func:`policy_observation`, the state of
 :class:`fsm_handover.scenarios.h2r.env.HandoverReachEnv`, built here from the receiver's own
 senses and its object estimate, never from the simulator's truth) to desired joint positions
-[rad] (6,),
-sent every ``period_s`` (the environment's 125 Hz) as a short joint motion.
+[rad] (6,), sent every ``period_s`` (the environment's 125 Hz) as a short joint motion.
 
 It plugs into the receiver machine in place of :class:`~.reach.Reach`
 (``build_receiver_machine(reach_state=...)``) and returns a subset of Reach's outcomes:
