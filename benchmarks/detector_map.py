@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     from fsm_handover.perception.average_precision import mean_average_precision
     from fsm_handover.perception.calibration_scene import calibrate_giver_camera
     from fsm_handover.perception.color_detector import ColorDetector
-    from fsm_handover.perception.dataset import ProgressBar, SceneGenerator
+    from fsm_handover.perception.dataset import SceneGenerator, progress_bar
     from fsm_handover.perception.evaluation import (
         GraspEvaluation,
         evaluate_grasps,
@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
         rng = np.random.default_rng(args.seed)
         dets, truths, wall, cpu = [], [], [], []
         trials_true, trials_cal = [], []
-        bar = ProgressBar(n_images, "render+detect")
+        bar = progress_bar(n_images, "render+detect")
         for i in range(n_images):
             s = gen.sample(rng)
             t0, c0 = time.perf_counter(), time.process_time()

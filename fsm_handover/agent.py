@@ -81,7 +81,8 @@ class Agent:
 
     @property
     def done(self) -> bool:
-        return self.machine.done
+        """The machine has ended, or was stopped by a fault."""
+        return self.machine.done or self.fault is not None
 
     def fsm_tick(self, t_s: float) -> str | None:
         """Tick the machine at simulation time ``t_s``."""

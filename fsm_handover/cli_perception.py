@@ -111,7 +111,7 @@ def _detector_for(name: str, model: str | None, holder: dict):
 
 def cmd_eval_detector(args: argparse.Namespace) -> int:
     """Evaluate a detector on a dataset split; prints the table, writes JSON."""
-    from fsm_handover.perception.dataset import ProgressBar, load_split
+    from fsm_handover.perception.dataset import load_split, progress_bar
     from fsm_handover.perception.evaluation import evaluate_detector, format_table
 
     items = load_split(args.dir, args.split)
@@ -119,7 +119,7 @@ def cmd_eval_detector(args: argparse.Namespace) -> int:
         raise ConfigError(f"the {args.split} split is empty", file=str(args.dir))
     holder: dict = {}
     detector = _detector_for(args.detector, args.model, holder)
-    bar = None if args.quiet else ProgressBar(len(items), "detecting")
+    bar = progress_bar(len(items), "detecting", quiet=args.quiet)
 
     def images():
         for it in items:
@@ -127,12 +127,9 @@ def cmd_eval_detector(args: argparse.Namespace) -> int:
             yield it.load_rgb(), it.truths
 
     try:
-        ev = evaluate_detector(
-            detector, images(), on_image=(lambda i: bar.update()) if bar else None
-        )
+        ev = evaluate_detector(detector, images(), on_image=lambda i: bar.update())
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
     print(format_table(ev, name=f"{args.detector} (ours)"))
     data = {
         **ev.to_json(),

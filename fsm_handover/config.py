@@ -20,8 +20,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Union
 
-import yaml
-
 from fsm_handover import plugins
 from fsm_handover.errors import ConfigError, PluginError
 
@@ -318,6 +316,8 @@ def parse_override(text: str) -> tuple[str, Any]:
     if "=" not in text:
         raise ConfigError(f"--set expects key.path=value, found {text!r}", key=text)
     key, _, raw = text.partition("=")
+    import yaml  # imported where it is used: `import fsm_handover` stays light
+
     key = key.strip()
     if not key or any(not part for part in key.split(".")):
         raise ConfigError(f"--set expects key.path=value, found {text!r}", key=key or text)
@@ -367,6 +367,8 @@ def _deepcopy(data: Any) -> Any:
 
 def read_yaml(path: str | Path) -> Any:
     """Parse a YAML file with ``yaml.safe_load``; errors name the file (and line)."""
+    import yaml
+
     p = Path(path)
     if not p.exists():
         raise ConfigError("file not found", file=str(p))

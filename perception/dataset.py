@@ -655,10 +655,6 @@ def progress_bar(
     )
 
 
-# the old name, kept for the importers that have not switched to progress_bar yet
-ProgressBar = progress_bar
-
-
 @dataclass(frozen=True)
 class DatasetSummary:
     """What :func:`generate_dataset` wrote: folder, image counts per split, classes."""

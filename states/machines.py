@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from fsm_handover.scenarios.shaft_r2r.schema import ShaftScenario
 from fsm_handover.machine import Branch, StateMachine
+from fsm_handover.scenarios.shaft_r2r.schema import ShaftScenario
 from fsm_handover.states.giver.detect import Detect
 from fsm_handover.states.giver.grasp import make_grasp
 from fsm_handover.states.giver.hold import Hold, keep_holding
