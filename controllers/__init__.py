@@ -1,6 +1,12 @@
 """Controllers: robot model (Pinocchio), momentum observer, QP CLIK, admittance with a
 selection matrix, joint impedance, min-jerk trajectories, and their per-robot composition.
 
+Every inverse kinematics (CLIK, the admittance QP, the human-to-robot reach QP) is a set of
+tasks (:class:`FrameTask`, :class:`PositionTask`, :class:`AxisAlignmentTask`,
+:class:`PostureTask`, :class:`DampingTask`, each giving an :class:`Objective`) and limits
+(:class:`JointLimits`, :class:`DistanceDamper` rows as :class:`Inequalities`) over the one
+:meth:`QPSolver.solve`.
+
 Importing this package registers the plugins: observer ``momentum``, ik ``clik_qp``,
 admittance ``ode`` and ``qp``, controller ``joint_impedance`` and ``agent``.
 """
@@ -20,9 +26,18 @@ from .agent_controller import (
     MotionGoal,
 )
 from .assets_path import erd_robot_path, erd_share_dir, panda_urdf_path
-from .clik_qp import ClikOutput, ClikQP, RigidAxes, ee_twist, pose_error_ee
+from .axis_task import AxisAlignmentTask
+from .clik_qp import ClikOutput, ClikQP
+from .damping_task import DampingTask
+from .distance_damper import DistanceDamper, segment_offset
+from .frame_task import FrameTask, RigidAxes, ee_twist, pose_error_ee
 from .joint_impedance import ImpedanceOutput, JointImpedance
+from .joint_limits import JointLimits
 from .momentum_observer import MomentumObserver, ObserverOutput, deadzone
+from .position_task import PositionTask
+from .posture_task import PostureTask
+from .qp_solver import Equalities, Inequalities, Objective, QPSolver
+from .reach_qp import ReachGoal, ReachOutput, ReachQP
 from .robot_model import ModelTerms, RobotModel
 from .trajectory import MinJerkSE3, TrajectorySample, min_jerk
 
@@ -32,16 +47,30 @@ __all__ = [
     "AdmittanceQP",
     "AdmittanceQPOutput",
     "AgentController",
+    "AxisAlignmentTask",
     "ClikOutput",
     "ClikQP",
     "ControllerStatus",
+    "DampingTask",
+    "DistanceDamper",
+    "Equalities",
+    "FrameTask",
     "ImpedanceOutput",
+    "Inequalities",
     "JointImpedance",
+    "JointLimits",
     "MinJerkSE3",
     "ModelTerms",
     "MomentumObserver",
     "MotionGoal",
+    "Objective",
     "ObserverOutput",
+    "PositionTask",
+    "PostureTask",
+    "QPSolver",
+    "ReachGoal",
+    "ReachOutput",
+    "ReachQP",
     "RigidAxes",
     "RobotModel",
     "TrajectorySample",
@@ -56,4 +85,5 @@ __all__ = [
     "pose_error_ee",
     "rpy_matrix",
     "rpy_rate_matrix",
+    "segment_offset",
 ]

@@ -1,7 +1,9 @@
 """Admittance + differential IK in one QP per control step, rigid axes as equalities.
 
 Each step: the :class:`Admittance` filter turns the planned pose and the estimated ee
-wrench into the reference pose ``T_ref``; then one QP over the joint velocities::
+wrench into the reference pose ``T_ref``; then one :meth:`ClikQP.step` (the same tasks,
+limits and solve) with the rigid axes of ``S`` as :class:`RigidAxes`, i.e. one QP over the
+joint velocities::
 
     min_dq  sum_{i compliant} (J_i dq - v_i)^2 + damping ||dq||^2 + posture term
     s.t.    J_i dq = v_i                       for every rigid axis i (S_ii = 0)

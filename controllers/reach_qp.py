@@ -2,12 +2,15 @@
 a distance margin to the human's hand as a hard constraint.
 
 One velocity QP per call, in base-frame axes (Pinocchio ``LOCAL_WORLD_ALIGNED`` Jacobians
-at the grip frame)::
+at the grip frame), made of the shared tasks and limits over the one
+:meth:`QPSolver.solve`::
 
-    min_dq  ||J_p dq - v_p||^2 + ||W^1/2 (J_w dq - w_des)||^2 + lam ||dq||^2
-            + w_post ||dq - k_post (q_post - q)||^2
-    s.t.    lb <= dq <= ub                                   (position and velocity limits)
-            -n_i^T J_i dq <= max(k_d (d_i - d_margin), 0)    (for each avoidance point i)
+    min_dq  ||J_p dq - v_p||^2                               PositionTask (grip point)
+            + ||W^1/2 (J_w dq - w_des)||^2                   AxisAlignmentTask (grip y)
+            + lam ||dq||^2                                   DampingTask
+            + w_post ||dq - k_post (q_post - q)||^2          PostureTask
+    s.t.    lb <= dq <= ub                                   JointLimits ("stop")
+            -n_i^T J_i dq <= max(k_d (d_i - d_margin), 0)    DistanceDamper, per point i
 
 - ``v_p = k_p clip(p_goal - p_grip, e_max)``: the grip point's velocity toward the goal.
 - ``w_des = k_r log3(R_goal R^T)`` with ``R_goal = [n, u, n x u]``: ``u`` is the object's long
@@ -24,15 +27,22 @@ at the grip frame)::
 
 from __future__ import annotations
 
-from ctypes import c_int
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-import qpsolvers
 
-from fsm_handover.controllers import RobotModel
-from fsm_handover.errors import ConfigError, SolverError
+from fsm_handover.errors import ConfigError
+
+from ._validate import positive
+from .axis_task import AxisAlignmentTask
+from .damping_task import DampingTask
+from .distance_damper import DistanceDamper, segment_offset
+from .joint_limits import JointLimits
+from .position_task import PositionTask
+from .posture_task import PostureTask
+from .qp_solver import QPSolver
+from .robot_model import RobotModel
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -140,15 +150,6 @@ class ReachOutput:
     active: int
 
 
-def _off_segment(pt: np.ndarray, a0: np.ndarray, ab: np.ndarray, L2: float
-                 ) -> tuple[np.ndarray, float]:
-    """The vector from the nearest point of the segment ``a0 + s ab`` (``s`` in [0, 1],
-    ``L2 = |ab|^2``) to ``pt``, and its length [m]."""
-    s_ = 0.0 if L2 < 1e-12 else min(max(float((pt - a0) @ ab) / L2, 0.0), 1.0)
-    diff = pt - (a0 + s_ * ab)
-    return diff, float(np.sqrt(diff @ diff))
-
-
 def axis_error_rad(R_base_grip: np.ndarray, u_base_axis: np.ndarray) -> float:
     """Angle between the grip y axis and the object axis [rad] (0 = the paper's optimum)."""
     c = float(np.clip(R_base_grip[:, 1] @ np.asarray(u_base_axis, dtype=float), -1.0, 1.0))
@@ -204,33 +205,35 @@ class ReachQP:
         obstacles: tuple = (),
         solver: str = "daqp",
     ) -> None:
-        if solver not in qpsolvers.available_solvers:
+        if not isinstance(model, RobotModel):
             raise ConfigError(
-                f"unknown or unavailable QP solver '{solver}'; available: "
-                f"{', '.join(qpsolvers.available_solvers)}",
-                key="solver",
+                f"model must be a RobotModel, got {type(model).__name__}", key="model"
             )
         self.model = model
         self._pm = model.pin_model
         self._pd = self._pm.createData()
-        self.dt_s = float(dt_s)
-        self.kp, self.kr = float(gain_pos_per_s), float(gain_rot_per_s)
-        self.e_max, self.r_max = float(max_pos_err_m), float(max_rot_err_rad)
-        self.w_axis, self.w_about = float(w_axis), float(w_about)
+        self.dt_s = positive(dt_s, "dt_s")
         n = model.nv
-        self._reg = np.eye(n) * (float(damping) + float(posture_weight))
-        self._w_post, self._k_post = float(posture_weight), float(posture_gain)
-        self._q_post = np.zeros(n) if q_posture is None else np.array(q_posture, dtype=float)
-        self._dq_max = float(velocity_scale) * np.minimum(model.dq_max_radps, 3.0)
-        self._q_lo, self._q_hi = model.q_min_rad + 0.02, model.q_max_rad - 0.02
+        self._qp = QPSolver(n, solver)
+        self._position = PositionTask(gain_pos_per_s, max_pos_err_m)
+        self._axis = AxisAlignmentTask(gain_rot_per_s, max_rot_err_rad, w_axis, w_about, axis=1)
+        self._posture = PostureTask(n, posture_weight, posture_gain,
+                                    np.zeros(n) if q_posture is None else q_posture)
+        # the Hessians that do not depend on q, summed once
+        self._H_reg = DampingTask(n, damping).H + self._posture.H
+        q_lo, q_hi = model.q_min_rad + 0.02, model.q_max_rad - 0.02
         if q_window_rad is not None:  # a narrower joint window (lo, hi) per joint: a posture
             lo, hi = (np.array([np.nan if v is None else v for v in w], dtype=float)
                       for w in zip(*q_window_rad, strict=True))
-            self._q_lo = np.where(np.isnan(lo), self._q_lo, np.maximum(self._q_lo, lo))
-            self._q_hi = np.where(np.isnan(hi), self._q_hi, np.minimum(self._q_hi, hi))
-        self.margin_m = float(margin_m)
-        self.k_d = float(damper_gain_per_s)
-        self.activation_m = float(activation_m)
+            q_lo = np.where(np.isnan(lo), q_lo, np.maximum(q_lo, lo))
+            q_hi = np.where(np.isnan(hi), q_hi, np.minimum(q_hi, hi))
+        self._limits = JointLimits(
+            q_lo, q_hi, positive(velocity_scale, "velocity_scale")
+            * np.minimum(model.dq_max_radps, 3.0), self.dt_s, beyond="stop",
+        )  # fmt: skip
+        self._qp.constant_box(*self._limits.velocity_box)
+        self.margin_m = positive(margin_m, "margin_m", allow_zero=True)
+        self._damper = DistanceDamper(damper_gain_per_s, activation_m)
         pts = DEFAULT_AVOID_POINTS if avoid_points is None else avoid_points
         for name in pts:
             if not self._pm.existFrame(name):
@@ -250,7 +253,7 @@ class ReachQP:
                                       key="arm_points")
         self._arm = [(self._pm.getFrameId(a), self._pm.getFrameId(b), float(f), float(r))
                      for (a, b, f), r in arm.items()]
-        self.obj_margin_m = float(obj_margin_m)
+        self.obj_margin_m = positive(obj_margin_m, "obj_margin_m", allow_zero=True)
         self._obstacles = []
         for item in obstacles:
             try:
@@ -265,39 +268,59 @@ class ReachQP:
                                   f"{item!r}", key="obstacles")
             ab_o = seg_o[1] - seg_o[0]
             self._obstacles.append((seg_o[0], ab_o, float(ab_o @ ab_o), r_o))
-        self._I3 = np.eye(3)
         self._fid = self._pm.getFrameId(model.ee_frame)
-        self.solver = solver
-        self._daqp = None
-        if solver == "daqp":  # the same problem handed to daqp directly (a third of the cost)
-            import daqp
 
-            self._daqp = daqp.solve
-            self._A_none = np.zeros((0, n))
-            self._sense: dict[int, np.ndarray] = {}
+    # ------------------------------------------------------------------ settings
+    @property
+    def solver(self) -> str:
+        """The QP solver name."""
+        return self._qp.name
 
-    def _solve(self, P, c, G, h, lb, ub) -> tuple[np.ndarray | None, str]:
-        if self._daqp is not None:
-            n = P.shape[0]
-            m = 0 if G is None else G.shape[0]
-            A = self._A_none if G is None else np.ascontiguousarray(G)
-            bu = ub if G is None else np.concatenate((ub, h))
-            bl = lb if G is None else np.concatenate((lb, np.full(m, -1e30)))
-            sense = self._sense.get(m)
-            if sense is None:
-                sense = self._sense[m] = np.zeros(n + m, dtype=c_int)
-            x, _, flag, _ = self._daqp(np.ascontiguousarray(P), c, A, bu, bl, sense)
-            return (x if flag > 0 else None), f"daqp exit flag {flag}"
-        try:
-            x = qpsolvers.solve_qp(P, c, G=G, h=h, lb=lb, ub=ub, solver=self.solver)
-        except Exception as exc:  # a solver's own error types vary
-            return None, f"{type(exc).__name__}: {exc}"
-        return x, "no solution"
+    @property
+    def kp(self) -> float:
+        """Position gain ``k_p`` [1/s]."""
+        return self._position.gain_per_s
 
-    def _kin(self, q: np.ndarray) -> None:
-        pin.computeJointJacobians(self._pm, self._pd, q)
-        pin.updateFramePlacements(self._pm, self._pd)
+    @property
+    def kr(self) -> float:
+        """Rotation gain ``k_r`` [1/s]."""
+        return self._axis.gain_per_s
 
+    @property
+    def e_max(self) -> float:
+        """Position error clipping [m] (the cruise speed is ``kp * e_max``); settable."""
+        return self._position.max_error_m
+
+    @e_max.setter
+    def e_max(self, value: float) -> None:
+        self._position.max_error_m = value
+
+    @property
+    def r_max(self) -> float:
+        """Rotation error clipping [rad]."""
+        return self._axis.max_error_rad
+
+    @property
+    def w_axis(self) -> float:
+        """Weight of the axis alignment."""
+        return self._axis.w_axis
+
+    @property
+    def w_about(self) -> float:
+        """Weight of the rotation about the grip y axis."""
+        return self._axis.w_about
+
+    @property
+    def k_d(self) -> float:
+        """Damper gain [1/s]."""
+        return self._damper.gain_per_s
+
+    @property
+    def activation_m(self) -> float:
+        """Damper activation distance [m]."""
+        return self._damper.activation_m
+
+    # ------------------------------------------------------------------ kinematics
     def grip_pose(self, q: np.ndarray) -> np.ndarray:
         """``T_base_grip`` (4, 4) at ``q`` [rad]."""
         pin.framesForwardKinematics(self._pm, self._pd, np.asarray(q, dtype=float))
@@ -315,6 +338,7 @@ class ReachQP:
             best = min(best, float(d))
         return best
 
+    # ------------------------------------------------------------------ step
     def step(self, q: np.ndarray, goal: ReachGoal,
              p_goal_m: np.ndarray | None = None) -> ReachOutput:
         """One QP from joint positions ``q`` [rad] (6,); ``p_goal_m`` overrides the goal point
@@ -329,48 +353,54 @@ class ReachQP:
         R, p_g = M.rotation, M.translation
         J = pin.getFrameJacobian(pm, d, self._fid, _LWA)
         p_goal = goal.p_base_grip_m if p_goal_m is None else np.asarray(p_goal_m, dtype=float)
-        e_p = p_goal - p_g
-        ne = float(np.sqrt(e_p @ e_p))
-        v_p = self.kp * (e_p if ne <= self.e_max else e_p * (self.e_max / ne))
-        R_goal = goal.R_base_goal
-        w_err = pin.log3(R_goal @ R.T)
-        nw = float(np.sqrt(w_err @ w_err))
-        w_des = self.kr * (w_err if nw <= self.r_max else w_err * (self.r_max / nw))
-        y = R[:, 1]
-        yy = np.outer(y, y)
-        W = self.w_axis * (self._I3 - yy) + self.w_about * yy
-        Jp, Jw = J[:3], J[3:]
-        WJw = W @ Jw
-        P = Jp.T @ Jp + Jw.T @ WJw + self._reg
-        c = -(Jp.T @ v_p) - (WJw.T @ w_des)
-        if self._w_post:
-            c -= (self._w_post * self._k_post) * (self._q_post - q)
-        lb = np.minimum(np.maximum(-self._dq_max, (self._q_lo - q) / self.dt_s), 0.0)
-        ub = np.maximum(np.minimum(self._dq_max, (self._q_hi - q) / self.dt_s), 0.0)
-        G_rows, h_rows = [], []
+        v_p, ne = self._position.velocity(p_g, p_goal)
+        w_des = self._axis.velocity(R, goal.R_base_goal)
+        pos = self._position.objective(J[:3], v_p)
+        axis = self._axis.objective(R, J[3:], w_des)
+        H = pos.H + axis.H + self._H_reg
+        c = pos.c + axis.c
+        c_post = self._posture.gradient(q)
+        if c_post is not None:
+            c += c_post
+        lb, ub = self._limits.box(q)
+        rows, clearance = self._damper_rows(goal, p_goal_m)
+        ineq = self._damper.inequalities(rows)
+        if ineq is None:
+            dq = self._qp.solve(H, c, lb, ub)
+        else:
+            dq = self._qp.solve(H, c, lb, ub, G=ineq.G, h=ineq.h)
+        approach_err = float(np.arccos(np.clip(R[:, 0] @ goal.n_base_approach, -1.0, 1.0)))
+        return ReachOutput(
+            dq_radps=dq,
+            pos_err_m=float(ne),
+            axis_err_rad=axis_error_rad(R, goal.u_base_axis),
+            approach_err_rad=approach_err,
+            clearance_m=clearance,
+            active=0 if ineq is None else int(ineq.h.shape[0]),
+        )
 
-        def keep_off(normal: np.ndarray, Ji: np.ndarray, di: float, margin: float) -> None:
-            # the velocity damper: the distance di may shrink at most at k_d (di - margin)
-            G_rows.append(-(normal @ Ji))
-            h_rows.append(max(self.k_d * (di - margin), 0.0))
-
+    def _damper_rows(self, goal: ReachGoal, p_goal_m: np.ndarray | None
+                     ) -> tuple[list[tuple[np.ndarray, float]], float]:
+        """The capsule-distance damper rows at the configuration whose kinematics
+        :meth:`step` just computed, and the smallest clearance to the human's hand [m]."""
+        pm, d, damper = self._pm, self._pd, self._damper
+        rows: list[tuple[np.ndarray, float]] = []
         obj_margin = self.obj_margin_m if goal.obj_margin_m is None else goal.obj_margin_m
         clearance = float("inf")
         H = goal.p_base_human_m
-        if H.shape[0]:
+        if H.shape[0]:  # the hand's avoidance spheres and the human's hand
             pts = np.array([pin.updateFramePlacement(pm, d, f).translation
                             for f in self._avoid_ids])
             diff = pts[:, None, :] - H[None, :, :]
             dist = np.sqrt((diff * diff).sum(axis=2))
             k = dist.argmin(axis=1)
-            rows = np.arange(len(self._avoid_ids))
-            dmin = dist[rows, k]
+            idx = np.arange(len(self._avoid_ids))
+            dmin = dist[idx, k]
             di = dmin - self._avoid_r
             clearance = float(di.min())
-            for i in np.nonzero((di < self.activation_m) & (dmin > 1e-9))[0]:
-                nvec = diff[i, k[i]] / dmin[i]
+            for i in np.nonzero((di < damper.activation_m) & (dmin > 1e-9))[0]:
                 Ji = pin.getFrameJacobian(pm, d, self._avoid_ids[i], _LWA)[:3]
-                keep_off(nvec, Ji, float(di[i]), self.margin_m)
+                rows.append(damper.row(diff[i, k[i]] / dmin[i], Ji, float(di[i]), self.margin_m))
         seg = goal.p_base_obj_seg_m
         if seg is not None:
             a0, ab = seg[0], seg[1] - seg[0]
@@ -390,47 +420,31 @@ class ReachQP:
                 pt = (1 - f) * pa + f * pb
                 Ji = (1 - f) * Ja + f * Jb
                 if seg is not None:  # the object's capsule
-                    diff, dist = _off_segment(pt, a0, ab, L2)
-                    di = dist - r - goal.obj_radius_m
-                    if di < self.activation_m and dist > 1e-9:
-                        keep_off(diff / dist, Ji, di, obj_margin)
+                    off, dst = segment_offset(pt, a0, ab, L2)
+                    di_ = dst - r - goal.obj_radius_m
+                    if damper.active(di_, dst):
+                        rows.append(damper.row(off / dst, Ji, di_, obj_margin))
                 for o0, oab, oL2, o_r in self._obstacles:  # fixed obstacles (the mount)
-                    diff, dist = _off_segment(pt, o0, oab, oL2)
-                    di = dist - r - o_r
-                    if di < self.activation_m and dist > 1e-9:
-                        keep_off(diff / dist, Ji, di, obj_margin)
+                    off, dst = segment_offset(pt, o0, oab, oL2)
+                    di_ = dst - r - o_r
+                    if damper.active(di_, dst):
+                        rows.append(damper.row(off / dst, Ji, di_, obj_margin))
                 if H.shape[0]:  # the human's hand
                     dh = pt[None, :] - H
                     dd = np.sqrt((dh * dh).sum(axis=1))
                     j = int(dd.argmin())
-                    di = float(dd[j]) - r
-                    clearance = min(clearance, di)
-                    if di < self.activation_m and dd[j] > 1e-9:
-                        keep_off(dh[j] / dd[j], Ji, di, self.margin_m)
+                    di_ = float(dd[j]) - r
+                    clearance = min(clearance, di_)
+                    if damper.active(di_, dd[j]):
+                        rows.append(damper.row(dh[j] / dd[j], Ji, di_, self.margin_m))
         if seg is not None and p_goal_m is not None:  # an intermediate point: the whole
             for j, fid in enumerate(self._avoid_ids):  # hand keeps off the object too
                 if fid == self._fid:
                     continue
                 pt = pin.updateFramePlacement(pm, d, fid).translation
-                diff, dist = _off_segment(pt, a0, ab, L2)
-                di = dist - self._avoid_r[j] - goal.obj_radius_m
-                if di < self.activation_m and dist > 1e-9:
-                    keep_off(diff / dist, pin.getFrameJacobian(pm, d, fid, _LWA)[:3], di,
-                             obj_margin)
-        G = np.array(G_rows) if G_rows else None
-        h = np.array(h_rows) if h_rows else None
-        dq, detail = self._solve(P, c, G, h, lb, ub)
-        if dq is None or not np.all(np.isfinite(dq)):
-            raise SolverError(
-                f"reach QP not solved by '{self.solver}' ({detail})",
-                problem=qpsolvers.Problem(P, c, G=G, h=h, lb=lb, ub=ub),
-            )
-        approach_err = float(np.arccos(np.clip(R[:, 0] @ goal.n_base_approach, -1.0, 1.0)))
-        return ReachOutput(
-            dq_radps=dq,
-            pos_err_m=float(ne),
-            axis_err_rad=axis_error_rad(R, goal.u_base_axis),
-            approach_err_rad=approach_err,
-            clearance_m=clearance,
-            active=len(h_rows),
-        )
+                off, dst = segment_offset(pt, a0, ab, L2)
+                di_ = dst - self._avoid_r[j] - goal.obj_radius_m
+                if damper.active(di_, dst):
+                    rows.append(damper.row(off / dst, pin.getFrameJacobian(pm, d, fid, _LWA)[:3],
+                                           di_, obj_margin))
+        return rows, clearance

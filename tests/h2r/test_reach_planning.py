@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from fsm_handover.agent import AgentContext
+from fsm_handover.controllers.reach_qp import ReachGoal, ReachQP
 from fsm_handover.errors import ConfigError
 from fsm_handover.scenarios import load_scenario
 from fsm_handover.scenarios.h2r.build import build_receiver, cell_config
@@ -14,7 +15,6 @@ from fsm_handover.sim_backends.h2r_cell import H2RCell, TactileReading
 from fsm_handover.states.h2r.agent import ReachLeg, ReachPreview, ReachStatus
 from fsm_handover.states.h2r.geometry import front_approach, front_approaches
 from fsm_handover.states.h2r.reach import Reach
-from fsm_handover.states.h2r.reach_qp import ReachGoal
 from fsm_handover.states.h2r.tracker import ObjectEstimate
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "human_to_robot.yaml"
@@ -194,8 +194,6 @@ def test_arm_keeps_off_a_fixed_obstacle(agent):
     """A capsule put across the forearm's unconstrained path (as the robot's mount is given
     to the QP) is never approached closer than the margin along the constrained rollout."""
     import pinocchio as pin
-
-    from fsm_handover.states.h2r.reach_qp import ReachQP
 
     pm = agent.model.pin_model
     data = pm.createData()
