@@ -19,15 +19,15 @@ import fsm_handover as fh
 SCENARIO = Path(__file__).with_suffix(".yaml")
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None, scenario: Path = SCENARIO) -> int:
+    ap = argparse.ArgumentParser(description=f"One headless episode of {scenario.name}.")
     ap.add_argument("--seed", type=int, default=None)
-    ap.add_argument("--out", default=f"runs/{SCENARIO.stem}")
+    ap.add_argument("--out", default=f"runs/{scenario.stem}")
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     args = ap.parse_args(argv)
     try:
         # 1. the scenario: the YAML, overrides validated like the file
-        sc = fh.load_scenario(SCENARIO, args.overrides)
+        sc = fh.load_scenario(scenario, args.overrides)
     except fh.ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
