@@ -1,7 +1,9 @@
 """Kinematic helpers on the pybullet model, for scene setup and tests (not for control).
 
-:func:`solve_ik` is a damped least-squares inverse kinematics on pybullet's own Jacobian;
-it teleports the arm while iterating and restores nothing, so use it before stepping.
+:func:`solve_ik` is a damped least-squares inverse kinematics on pybullet's own Jacobian,
+each iteration one QP of the controllers' IK core (a frame task, damping and the joint
+position limits over :meth:`QPSolver.solve`); it teleports the arm while iterating and
+restores nothing, so use it before stepping.
 """
 
 from __future__ import annotations
@@ -50,8 +52,13 @@ def solve_ik(
 ) -> np.ndarray:
     """Arm configuration (7,) [rad] putting ``link``'s frame at ``T_world_goal``.
 
-    Raises :class:`BackendError` if it does not converge within the joint limits.
+    Each iteration solves ``min ||J dq - e||^2 + damping ||dq||^2`` (``e`` the pose error in
+    world axes) within the joint position limits, then scales the step to at most 0.2 rad
+    per joint. Raises :class:`BackendError` if it does not converge within the joint limits.
     """
+    # the controllers' IK core (imported here: the backends do not need the controllers)
+    from fsm_handover.controllers import DampingTask, FrameTask, JointLimits, QPSolver
+
     idx = robot.link_id(link)
     cid = robot._cid
     q = np.clip(np.asarray(q_init, dtype=float), robot.q_min_rad, robot.q_max_rad)
@@ -59,6 +66,11 @@ def solve_ik(
     fingers = [robot.joint_index["panda_finger_joint1"], robot.joint_index["panda_finger_joint2"]]
     n_dof = len(arm) + len(fingers)
     err = np.full(6, np.inf)
+    qp = QPSolver(len(arm))
+    H_damp = DampingTask(len(arm), damping).H
+    # the position limits on one iteration's step (no velocity limit: the step is scaled)
+    limits = JointLimits(robot.q_min_rad, robot.q_max_rad, np.full(len(arm), np.inf), 1.0,
+                         beyond="stop")
     for _ in range(iters):
         robot.reset_joints(q)
         T = link_frame(robot, idx)
@@ -79,7 +91,8 @@ def solve_ik(
         )
         R_wb = robot.T_world_base[:3, :3]  # pybullet's Jacobian is in the base frame
         J = np.vstack([R_wb @ np.array(jl)[:, :7], R_wb @ np.array(ja)[:, :7]])
-        dq = J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), err)
+        obj = FrameTask.objective(J, err)
+        dq = qp.solve(obj.H + H_damp, obj.c, *limits.box(q))
         step = np.max(np.abs(dq))
         if step > 0.2:
             dq *= 0.2 / step

@@ -107,6 +107,23 @@ def place_tcp(b: PybulletBackend, robot: str, p_world_m, gripper_width_m: float 
     return q
 
 
+def test_solve_ik_puts_the_tcp_on_reachable_goals_within_the_limits(backend):
+    """solve_ik (one QP of the controllers' IK core per iteration) lands the TCP, as pybullet
+    itself places it, within 0.1 mm / 1 mrad of reachable goals, from a seed at a joint
+    limit too, with every joint inside its limits."""
+    r = backend.robot("giver")
+    seeds = [Q_SEED, np.where(np.arange(7) == 5, r.q_max_rad, Q_SEED)]  # joint 6 at its limit
+    for k, p_base in enumerate([(0.45, -0.1, 0.3), (0.35, 0.15, 0.2), (0.55, 0.0, 0.45)]):
+        T_world_goal = r.T_world_base @ make_T(R_HAND_DOWN, np.array(p_base))
+        q = solve_ik(r, TCP, T_world_goal, seeds[k % 2])
+        assert np.all(q >= r.q_min_rad)
+        assert np.all(q <= r.q_max_rad)
+        r.reset_joints(q)
+        T = backend.truth.ee_pose("giver", TCP)
+        assert np.linalg.norm(T[:3, 3] - T_world_goal[:3, 3]) < 1e-4
+        assert np.radians(angle_deg(T[:3, :3].T @ T_world_goal[:3, :3])) < 1e-3
+
+
 # --------------------------------------------------------------------------- observer
 def _observer_errors(b: PybulletBackend, robot: str, forces_base_N) -> list[dict]:
     """Hold ``robot`` still, apply each force at the TCP in turn; errors from 0.3 s on.
