@@ -42,6 +42,8 @@ _import_pybullet_quietly()
 from fsm_handover.sim_backends.base import (  # noqa: E402
     Backend,
     Camera,
+    EndEffector,
+    EndEffectorState,
     Gripper,
     JointState,
     RGBDFrame,
@@ -60,6 +62,8 @@ __all__ = [
     "Camera",
     "CameraConfig",
     "CellConfig",
+    "EndEffector",
+    "EndEffectorState",
     "Gripper",
     "JointState",
     "PybulletBackend",

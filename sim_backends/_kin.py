@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet as p
 
-from fsm_handover.frames import make_T
+from fsm_handover.frames import T_from_pos_quat
 from fsm_handover.sim_backends.errors import BackendError
 from fsm_handover.sim_backends.pybullet_robot import PybulletRobot
 
@@ -36,7 +36,7 @@ def link_frame(robot: PybulletRobot, link: int) -> np.ndarray:
     st = p.getLinkState(
         robot.body_id, link, computeForwardKinematics=True, physicsClientId=robot._cid
     )
-    return make_T(np.array(p.getMatrixFromQuaternion(st[5])).reshape(3, 3), st[4])
+    return T_from_pos_quat(st[4], st[5])
 
 
 def solve_ik(

@@ -1,6 +1,7 @@
 """Backend protocol: the simulation clock, robot interfaces, grippers, cameras and truth.
 
-Agents see only a :class:`RobotInterface` (their own joints, gripper and cameras).
+Agents see only a :class:`RobotInterface` (their own joints, end effector, cameras and
+the simulation time); a parallel gripper and a hand are both an :class:`EndEffector`.
 Ground truth lives behind a separate :class:`Truth` handle meant for oracle plugins and
 metrics; the default pipeline never hands it to an agent.
 """
@@ -42,13 +43,38 @@ class RGBDFrame:
     t_s: float
 
 
+@dataclass(frozen=True)
+class EndEffectorState:
+    """What an end effector reports, as its hardware would.
+
+    ``closed_fraction``: how far it has closed, 0 (open) .. 1 (fully closed, nothing
+    between the fingers); ``holding``: a close was commanded and the fingers stopped before
+    closing fully (something is between them); ``moving``: the fingers are still moving.
+    """
+
+    closed_fraction: float
+    holding: bool
+    moving: bool
+
+
 @runtime_checkable
-class Gripper(Protocol):
-    """A parallel gripper."""
+class EndEffector(Protocol):
+    """An end effector (a parallel gripper, a hand): open, close with a force, report.
+
+    ``close(force)`` takes the effector's own force unit: the squeeze per finger [N] of a
+    parallel gripper, the torque limit per finger joint [Nm] of a hand.
+    """
 
     def open(self) -> None: ...
 
-    def close(self, force_N: float) -> None: ...
+    def close(self, force: float, /) -> None: ...
+
+    def state(self) -> EndEffectorState: ...
+
+
+@runtime_checkable
+class Gripper(EndEffector, Protocol):
+    """A parallel gripper: an end effector that also reports its opening ``width_m``."""
 
     @property
     def width_m(self) -> float: ...
@@ -63,16 +89,19 @@ class Camera(Protocol):
 
 @runtime_checkable
 class RobotInterface(Protocol):
-    """What an agent may touch of its robot: joints, gripper, cameras."""
+    """What an agent may touch of its robot: joints, end effector, cameras, its clock."""
 
     name: str
+
+    @property
+    def t_s(self) -> float: ...
 
     def read(self) -> JointState: ...
 
     def command_torque(self, tau_Nm: np.ndarray) -> None: ...
 
     @property
-    def gripper(self) -> Gripper: ...
+    def gripper(self) -> EndEffector: ...
 
     @property
     def cameras(self) -> dict[str, Camera]: ...

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
-from fsm_handover.frames import make_T, pose_from_xyz_rpy
+from fsm_handover.frames import T_from_pos_quat, make_T, pose_from_xyz_rpy, quat_from_R
 from fsm_handover.plugins import register
 from fsm_handover.sim_backends.assets import (
     AssetPaths,
@@ -31,36 +31,14 @@ from fsm_handover.sim_backends.assets import (
     shaft_spec,
 )
 from fsm_handover.sim_backends.cell_config import CellConfig, RobotConfig, cell_config_from_dict
+from fsm_handover.sim_backends.clock import SteppedCell
 from fsm_handover.sim_backends.errors import BackendError, UnknownNameError
-from fsm_handover.sim_backends.pybullet_camera import PybulletCamera
-from fsm_handover.sim_backends.pybullet_robot import (
-    ARM_JOINTS,
-    FINGER_JOINTS,
-    PybulletGripper,
-    PybulletRobot,
-)
+from fsm_handover.sim_backends.panda_gripper import FINGER_JOINTS, PybulletGripper
+from fsm_handover.sim_backends.pybullet_camera import LinkMount, PybulletCamera
+from fsm_handover.sim_backends.pybullet_robot import ARM_JOINTS, PybulletRobot
 from fsm_handover.sim_backends.pybullet_truth import PybulletTruth
 
 ROBOT_NAMES = ("giver", "receiver")
-
-
-def _quat(R: np.ndarray) -> list[float]:
-    """pybullet quaternion (x, y, z, w) of a rotation matrix."""
-    m = np.asarray(R, dtype=float)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0.0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = [s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = [(m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
-    else:
-        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4, (m[1, 0] - m[0, 1]) / s]
-    return [float(v) for v in q]
 
 
 class _Body:
@@ -85,26 +63,8 @@ def _link_index(cid: int, uid: int) -> tuple[dict[str, int], dict[str, int]]:
     return links, joints
 
 
-class SimClock:
-    """The simulation clock shared with the cameras: steps x dt [s], nothing else.
-
-    Cameras hold this object (not the backend), so that nothing reachable from one robot's
-    interface leads to the backend, the truth or the other robot.
-    """
-
-    __slots__ = ("dt_s", "n")
-
-    def __init__(self, dt_s: float) -> None:
-        self.dt_s = float(dt_s)
-        self.n = 0
-
-    def now(self) -> float:
-        """Simulation time [s]."""
-        return self.n * self.dt_s
-
-
 @register("backend", "pybullet")
-class PybulletBackend:
+class PybulletBackend(SteppedCell):
     """The robot-to-robot handover cell in pybullet (see the module docstring)."""
 
     def __init__(self, cell: CellConfig | None = None) -> None:
@@ -115,14 +75,11 @@ class PybulletBackend:
         self._cid = p.connect(p.GUI if c.gui else p.DIRECT)
         if self._cid < 0:
             raise BackendError("could not connect to pybullet")
-        self._closed = False
-        self._n = 0
-        self._clock = SimClock(float(c.dt_s))
-        self._dt = float(c.dt_s)
+        self._start_clock(c.dt_s)
         cid = self._cid
         try:
             p.resetSimulation(physicsClientId=cid)
-            p.setTimeStep(self._dt, physicsClientId=cid)
+            p.setTimeStep(self.dt_s, physicsClientId=cid)
             p.setGravity(*c.gravity_mps2, physicsClientId=cid)
             p.setPhysicsEngineParameter(
                 numSolverIterations=c.num_solver_iterations,
@@ -163,7 +120,7 @@ class PybulletBackend:
             self._truth = PybulletTruth(self)
         except BaseException:
             p.disconnect(physicsClientId=cid)
-            self._closed = True
+            self._mark_closed()
             raise
 
     @classmethod
@@ -180,7 +137,7 @@ class PybulletBackend:
         uid = p.loadURDF(
             str(path),
             basePosition=T_world[:3, 3].tolist(),
-            baseOrientation=_quat(T_world[:3, :3]),
+            baseOrientation=quat_from_R(T_world[:3, :3]),
             useFixedBase=fixed,
             flags=flags,
             physicsClientId=self._cid,
@@ -313,15 +270,14 @@ class PybulletBackend:
             max_force_N=c.gripper_max_force_N,
         )
         gripper.move(rcfg.gripper_width0_m)
-        camera = PybulletCamera(
+        mount = LinkMount(
             client=cid,
             body=uid,
-            optical_link=links["wrist_camera_optical"],
+            link=links["wrist_camera_optical"],
             T_world_base=T_world_base,
             T_hand_cam=self._T_hand_cam(rcfg),
-            cfg=rcfg.camera,
-            clock=self._clock.now,
         )
+        camera = PybulletCamera(client=cid, mount=mount, cfg=rcfg.camera, clock=self._clock.now)
         return PybulletRobot(
             name=name,
             client=cid,
@@ -331,24 +287,11 @@ class PybulletBackend:
             T_world_base=T_world_base,
             gripper=gripper,
             cameras={"wrist": camera},
+            clock=self._clock.now,
+            arm_joints=ARM_JOINTS,
         )
 
-    # -- Backend --------------------------------------------------------------------------
-    @property
-    def t_s(self) -> float:
-        """Simulation time [s] (steps taken times ``dt_s``)."""
-        return self._n * self._dt
-
-    @property
-    def dt_s(self) -> float:
-        """Physics step [s]."""
-        return self._dt
-
-    @property
-    def n_steps(self) -> int:
-        """Physics steps taken so far."""
-        return self._n
-
+    # -- Backend (t_s, dt_s, n_steps, clock: SteppedCell) -------------------------------
     @property
     def client_id(self) -> int:
         """The pybullet physics client id (for debugging tools; not for agents)."""
@@ -356,15 +299,13 @@ class PybulletBackend:
 
     def step(self) -> None:
         """Apply the held torques and test wrenches, advance one physics step."""
-        if self._closed:
-            raise BackendError("step() on a closed PybulletBackend")
+        self._check_open()
         for robot in self._robot_list:
-            robot._apply_torque()
+            robot._apply()
         if self._wrenches:
             self._apply_wrenches()
         p.stepSimulation(physicsClientId=self._cid)
-        self._n += 1
-        self._clock.n = self._n
+        self._tick()
 
     def robot(self, name: str) -> PybulletRobot:
         """The robot interface of ``"giver"`` or ``"receiver"``."""
@@ -384,8 +325,7 @@ class PybulletBackend:
 
     def close(self) -> None:
         """Disconnect the physics client (idempotent)."""
-        if not self._closed:
-            self._closed = True
+        if self._mark_closed():
             p.disconnect(physicsClientId=self._cid)
 
     def __enter__(self) -> PybulletBackend:
@@ -418,7 +358,7 @@ class PybulletBackend:
             raise BackendError(f"only shafts can be moved, not '{name}' ({body.kind})")
         T = np.asarray(T_world_body, dtype=float)
         p.resetBasePositionAndOrientation(
-            body.uid, T[:3, 3].tolist(), _quat(T[:3, :3]), physicsClientId=self._cid
+            body.uid, T[:3, 3].tolist(), quat_from_R(T[:3, :3]), physicsClientId=self._cid
         )
         p.resetBaseVelocity(body.uid, [0, 0, 0], [0, 0, 0], physicsClientId=self._cid)
         self._wake(body.uid)  # a sleeping body moved by hand must fall and settle again
@@ -445,8 +385,7 @@ class PybulletBackend:
             else:
                 st = p.getLinkState(uid, link, computeForwardKinematics=True, physicsClientId=cid)
                 pos, orn = st[4], st[5]
-            R = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
-            point_world = np.asarray(pos) + R @ point_link
+            point_world = T_from_pos_quat(pos, orn)[:3, :3] @ point_link + np.asarray(pos)
             if np.any(force):
                 p.applyExternalForce(
                     uid,

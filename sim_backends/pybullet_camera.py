@@ -1,7 +1,10 @@
-"""An eye-in-hand RGB-D camera rendered by pybullet on demand.
+"""An RGB-D camera rendered by pybullet on demand, on a mount.
 
-The optical frame (x right, y down, z forward) is the massless link
-``wrist_camera_optical`` of the robot's URDF. The projection matrix is built from the
+One camera class for both cells; only its mount differs: :class:`LinkMount` puts it on a
+robot link (the Panda's eye-in-hand camera: the optical frame is the massless link
+``wrist_camera_optical`` of the robot's URDF), :class:`WorldMount` fixes it in the world
+(the H2R cell's camera beside the robot, aimed with :class:`FixedCameraConfig`). The
+optical frame is x right, y down, z forward. The projection matrix is built from the
 intrinsics ``K`` (square pixels, principal point at the image centre, pixel centres at
 integer coordinates as in OpenCV), so the two agree by construction. Depth is the metric
 distance along the optical axis computed from the z-buffer; pixels that see nothing
@@ -11,18 +14,21 @@ distance along the optical axis computed from the z-buffer; pixels that see noth
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import pybullet as p
 
-from fsm_handover.frames import inv_T, make_T
+from fsm_handover.frames import T_from_pos_quat, inv_T, make_T
 from fsm_handover.sim_backends.base import RGBDFrame
 from fsm_handover.sim_backends.cell_config import CameraConfig
+from fsm_handover.sim_backends.errors import BackendError
 
 _GL_FROM_OPT = np.diag([1.0, -1.0, -1.0, 1.0])
 
 
-def intrinsics(cfg: CameraConfig) -> np.ndarray:
+def intrinsics(cfg: CameraConfig | FixedCameraConfig) -> np.ndarray:
     """3x3 camera matrix ``K`` [px] of a camera configuration."""
     w, h = cfg.width_px, cfg.height_px
     f = (w / 2.0) / np.tan(np.deg2rad(cfg.hfov_deg) / 2.0)
@@ -62,7 +68,10 @@ def projection_matrix(
 
 
 def add_noise(
-    rgb: np.ndarray, depth: np.ndarray, cfg: CameraConfig, rng: np.random.Generator
+    rgb: np.ndarray,
+    depth: np.ndarray,
+    cfg: CameraConfig | FixedCameraConfig,
+    rng: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Gaussian pixel noise (``cfg.pixel_noise_std``, 8-bit levels) and depth noise
     (``cfg.depth_noise_std_m`` [m], on valid pixels only) from ``rng``; no-ops at zero."""
@@ -87,41 +96,146 @@ def zbuffer_to_depth(zbuf: np.ndarray, near_m: float, far_m: float) -> np.ndarra
     return depth.astype(np.float32)
 
 
-class PybulletCamera:
-    """A wrist camera: :meth:`capture` returns an :class:`RGBDFrame` (robot base frame).
+@dataclass(frozen=True)
+class FixedCameraConfig:
+    """An RGB-D camera fixed beside a robot, looking at ``target_base_m``.
 
-    ``clock`` returns the simulation time [s]; ``T_world_base`` is the robot's base pose.
+    ``xyz_base_m``: optical centre in the robot base frame [m]; ``target_base_m``: the point
+    it looks at [m]; image up is the base +z as far as possible. ``hfov_deg``: horizontal field
+    of view; ``rate_hz``: most frames per second; noise in 8-bit levels / metres.
+    """
+
+    xyz_base_m: tuple[float, float, float] = (0.45, 0.05, 0.40)
+    target_base_m: tuple[float, float, float] = (0.0, -0.34, 0.10)
+    width_px: int = 192
+    height_px: int = 144
+    hfov_deg: float = 60.0
+    near_m: float = 0.05
+    far_m: float = 3.0
+    rate_hz: float = 10.0
+    pixel_noise_std: float = 0.0
+    depth_noise_std_m: float = 0.0
+
+    def T_base_cam(self) -> np.ndarray:
+        """Pose of the optical frame in the robot base frame (z towards the target, x to the
+        right of it with the base +z up)."""
+        eye = np.asarray(self.xyz_base_m, dtype=float)
+        fwd = np.asarray(self.target_base_m, dtype=float) - eye
+        if np.linalg.norm(fwd) < 1e-6:
+            raise BackendError("camera target must differ from its position")
+        z = fwd / np.linalg.norm(fwd)
+        up = np.array([0.0, 0.0, 1.0])
+        x = np.cross(z, up) if abs(z @ up) < 0.99 else np.array([1.0, 0.0, 0.0])
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        return make_T(np.column_stack([x, y, z]), eye)
+
+
+class CameraMount(Protocol):
+    """Where a camera's optical frame is: in the world and in its robot's base frame."""
+
+    def T_world_cam(self) -> np.ndarray: ...
+
+    def T_base_cam(self) -> np.ndarray: ...
+
+
+class WorldMount:
+    """A camera fixed in the world at ``T_base_cam`` (4, 4) in the base frame of the robot
+    at ``T_world_base``."""
+
+    def __init__(self, T_world_base: np.ndarray, T_base_cam: np.ndarray) -> None:
+        self._T_base_cam = np.array(T_base_cam, dtype=float)
+        self._T_world_cam = np.asarray(T_world_base, dtype=float) @ self._T_base_cam
+
+    def T_world_cam(self) -> np.ndarray:
+        """Pose of the optical frame in the world (fixed)."""
+        return self._T_world_cam.copy()
+
+    def T_base_cam(self) -> np.ndarray:
+        """Pose of the optical frame in the robot base frame (fixed)."""
+        return self._T_base_cam.copy()
+
+
+class LinkMount:
+    """A camera whose optical frame is the link ``link`` of body ``body`` (it moves with it).
+
+    ``T_world_base``: the robot's base pose; ``T_hand_cam``: the optical frame in the frame
+    of the link the camera is bolted to (the hand), as built into the URDF.
+    """
+
+    def __init__(self, *, client: int, body: int, link: int, T_world_base: np.ndarray,
+                 T_hand_cam: np.ndarray) -> None:
+        self._cid = client
+        self._body = body
+        self._link = link
+        self._T_base_world = inv_T(np.asarray(T_world_base, dtype=float))
+        self.T_hand_cam = np.array(T_hand_cam, dtype=float)
+
+    def T_world_cam(self) -> np.ndarray:
+        """Current pose of the optical frame in the world."""
+        st = p.getLinkState(
+            self._body, self._link, computeForwardKinematics=True, physicsClientId=self._cid
+        )
+        return T_from_pos_quat(st[4], st[5])
+
+    def T_base_cam(self) -> np.ndarray:
+        """Current pose of the optical frame in the robot base frame."""
+        return self._T_base_world @ self.T_world_cam()
+
+
+class PybulletCamera:
+    """A camera on a mount: :meth:`capture` returns an :class:`RGBDFrame` (robot base frame).
+
+    Args:
+        client: pybullet physics client id.
+        mount: a :class:`WorldMount` or :class:`LinkMount`.
+        cfg: image size, field of view, clipping planes, rate, noise.
+        clock: returns the simulation time [s].
+        renderer: pybullet renderer.
+        seed: seed of the noise generator (default ``cfg.seed``).
+        light_direction: the renderer's light direction (world frame).
+        compensate_renderer_shift: shift the projection to cancel TinyRenderer's half-pixel
+            image offset (:data:`TINY_RENDERER_SHIFT_PX`), so that ``K`` holds exactly.
+        far_cut_fraction: depth beyond this fraction of ``far_m`` reads 0 (no return).
     """
 
     def __init__(
         self,
         *,
         client: int,
-        body: int,
-        optical_link: int,
-        T_world_base: np.ndarray,
-        T_hand_cam: np.ndarray,
-        cfg: CameraConfig,
+        mount: WorldMount | LinkMount,
+        cfg: CameraConfig | FixedCameraConfig,
         clock: Callable[[], float],
         renderer: int = p.ER_TINY_RENDERER,
+        seed: int | None = None,
+        light_direction: tuple[float, float, float] = (0.3, 0.2, 1.0),
+        compensate_renderer_shift: bool = True,
+        far_cut_fraction: float | None = None,
     ) -> None:
         self._cid = client
-        self._body = body
-        self._link = optical_link
-        self._T_base_world = inv_T(T_world_base)
-        self._T_hand_cam = np.array(T_hand_cam, dtype=float)
+        self.mount = mount
         self.config = cfg
         self._clock = clock
         self._renderer = renderer
+        self._light = list(light_direction)
+        self._far_cut = far_cut_fraction
         self._K = intrinsics(cfg)
         self._K.flags.writeable = False
-        shift = TINY_RENDERER_SHIFT_PX if renderer == p.ER_TINY_RENDERER else (0.0, 0.0)
+        shift = (
+            TINY_RENDERER_SHIFT_PX
+            if compensate_renderer_shift and renderer == p.ER_TINY_RENDERER
+            else (0.0, 0.0)
+        )
         self._proj = (
             projection_matrix(self._K, cfg.width_px, cfg.height_px, cfg.near_m, cfg.far_m, shift)
             .T.flatten()
             .tolist()
         )
-        self._rng = np.random.default_rng(cfg.seed)
+        if seed is None:
+            if not isinstance(cfg, CameraConfig):
+                raise BackendError("a camera with a FixedCameraConfig needs a seed")
+            seed = cfg.seed
+        self._rng = np.random.default_rng(seed)
         self._last: RGBDFrame | None = None
         self.n_rendered = 0
 
@@ -132,8 +246,11 @@ class PybulletCamera:
 
     @property
     def T_hand_cam(self) -> np.ndarray:
-        """Pose of the optical frame in the ``panda_hand`` frame (the mount, fixed)."""
-        return self._T_hand_cam.copy()
+        """Pose of the optical frame in the hand frame (a camera on a link only)."""
+        T = getattr(self.mount, "T_hand_cam", None)
+        if T is None:
+            raise BackendError("a camera fixed in the world has no T_hand_cam")
+        return np.array(T)
 
     @property
     def resolution(self) -> tuple[int, int]:
@@ -142,20 +259,16 @@ class PybulletCamera:
 
     def T_world_cam(self) -> np.ndarray:
         """Current pose of the optical frame in the world."""
-        st = p.getLinkState(
-            self._body, self._link, computeForwardKinematics=True, physicsClientId=self._cid
-        )
-        R = np.array(p.getMatrixFromQuaternion(st[5])).reshape(3, 3)
-        return make_T(R, st[4])
+        return self.mount.T_world_cam()
 
     def T_base_cam(self) -> np.ndarray:
         """Current pose of the optical frame in the robot base frame."""
-        return self._T_base_world @ self.T_world_cam()
+        return self.mount.T_base_cam()
 
     def render(self, *, segmentation: bool = False):
         """Render now (no rate limit, no noise): (rgb uint8 HxWx3, zbuffer HxW, seg or None)."""
         cfg = self.config
-        view = inv_T(self.T_world_cam() @ _GL_FROM_OPT).T.flatten().tolist()
+        view = inv_T(self.mount.T_world_cam() @ _GL_FROM_OPT).T.flatten().tolist()
         flags = (
             p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX
             if segmentation
@@ -169,7 +282,7 @@ class PybulletCamera:
             renderer=self._renderer,
             flags=flags,
             shadow=0,
-            lightDirection=[0.3, 0.2, 1.0],
+            lightDirection=self._light,
             physicsClientId=self._cid,
         )
         rgba = np.asarray(rgba, dtype=np.uint8).reshape(cfg.height_px, cfg.width_px, 4)
@@ -190,6 +303,8 @@ class PybulletCamera:
         rgb, zbuf, _ = self.render()
         cfg = self.config
         depth = zbuffer_to_depth(zbuf, cfg.near_m, cfg.far_m)
+        if self._far_cut is not None:
+            depth[depth > self._far_cut * cfg.far_m] = 0.0
         rgb, depth = add_noise(rgb, depth, cfg, self._rng)
         T = self.T_base_cam()
         for arr in (rgb, depth, T):

@@ -1,110 +1,60 @@
-"""One Panda in pybullet under torque control: joints, gripper and wrist camera.
+"""One pybullet arm of any joint count behind :class:`~.base.RobotInterface`.
 
-The 7 arm joints take torques (the default velocity motors are switched off, damping is
-zero); the two finger joints are coupled by a gear constraint and driven by the gripper's
-position motors with a force limit. A commanded torque is held (zero-order hold) and
-applied at every physics step until the next command.
+Both cells use it: the Panda (7 joints, parallel gripper, wrist camera) and the UR3 (6
+joints, Allegro hand, a fixed camera, a tactile skin). Its arm joints take torques
+(``mode="torque"``: the default velocity motors are switched off by the cell, damping is
+zero; a commanded torque is held, zero-order, and applied at every physics step until the
+next command) or, for learning, joint position targets for pybullet's position motors
+(``mode="position"``). The interface holds the physics client id, its own body's ids, its
+parts and the simulation clock's ``now``; nothing of the cell, the truth or another robot.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pybullet as p
 
-from fsm_handover.frames import make_T
-from fsm_handover.sim_backends.base import JointState
+from fsm_handover.frames import T_from_pos_quat
+from fsm_handover.sim_backends.base import EndEffector, JointState
 from fsm_handover.sim_backends.errors import BackendError, UnknownNameError
+from fsm_handover.sim_backends.panda_gripper import FINGER_JOINTS, FINGER_MAX_M, PybulletGripper
 from fsm_handover.sim_backends.pybullet_camera import PybulletCamera
+from fsm_handover.sim_backends.tactile import TactileReading, TactileSkin
 
-ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
-FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
-FINGER_MAX_M = 0.04
+ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))  # the Panda's arm
+ARM_MODES = ("torque", "position")
 
-
-class PybulletGripper:
-    """The Panda gripper: both fingers under position control with a force limit.
-
-    ``close(force_N)`` drives the fingers shut at ``speed_mps`` (of the width) and squeezes
-    with ``force_N`` once they meet the object; ``open()`` drives them apart with the
-    opening force. ``width_m`` is the distance between the finger pads [m].
-    """
-
-    def __init__(
-        self,
-        *,
-        client: int,
-        body: int,
-        finger_joints: tuple[int, int],
-        speed_mps: float,
-        open_force_N: float,
-        max_force_N: float,
-    ) -> None:
-        self._cid = client
-        self._body = body
-        self._joints = list(finger_joints)
-        self._speed = float(speed_mps)
-        self._open_force = float(open_force_N)
-        self._max_force = float(max_force_N)
-        self.target_width_m = 2 * FINGER_MAX_M
-        self.force_N = self._open_force
-
-    def _drive(self, width_m: float, force_N: float) -> None:
-        half = float(np.clip(width_m / 2.0, 0.0, FINGER_MAX_M))
-        for j in self._joints:  # maxVelocity can only be set joint by joint
-            p.setJointMotorControl2(
-                self._body,
-                j,
-                p.POSITION_CONTROL,
-                targetPosition=half,
-                force=force_N,
-                positionGain=0.3,
-                maxVelocity=self._speed / 2.0,
-                physicsClientId=self._cid,
-            )
-        self.target_width_m = 2 * half
-        self.force_N = float(force_N)
-
-    def open(self) -> None:
-        """Open fully (0.08 m) with the opening force."""
-        self._drive(2 * FINGER_MAX_M, self._open_force)
-
-    def close(self, force_N: float) -> None:
-        """Close and squeeze with ``force_N`` [N] per finger (the grip force on the object)."""
-        f = float(force_N)
-        if not (np.isfinite(f) and 0.0 < f <= self._max_force):
-            raise BackendError(
-                f"gripper force must be in (0, {self._max_force}] N, got {force_N!r}"
-            )
-        self._drive(0.0, f)
-
-    def move(self, width_m: float, force_N: float | None = None) -> None:
-        """Drive to the opening ``width_m`` [m] (0..0.08) with at most ``force_N`` [N]."""
-        w = float(width_m)
-        if not (np.isfinite(w) and 0.0 <= w <= 2 * FINGER_MAX_M):
-            raise BackendError(f"gripper width must be in [0, 0.08] m, got {width_m!r}")
-        self._drive(w, self._open_force if force_N is None else float(force_N))
-
-    @property
-    def finger_joints(self) -> tuple[int, int]:
-        """pybullet joint indices of the two fingers."""
-        return (self._joints[0], self._joints[1])
-
-    @property
-    def finger_positions_m(self) -> np.ndarray:
-        """Positions of the two finger joints [m], shape (2,)."""
-        st = p.getJointStates(self._body, self._joints, physicsClientId=self._cid)
-        return np.array([st[0][0], st[1][0]])
-
-    @property
-    def width_m(self) -> float:
-        """Distance between the finger pads [m]."""
-        return float(self.finger_positions_m.sum())
+__all__ = [
+    "ARM_JOINTS",
+    "ARM_MODES",
+    "FINGER_JOINTS",
+    "FINGER_MAX_M",
+    "PybulletGripper",
+    "PybulletRobot",
+]
 
 
 class PybulletRobot:
-    """A Panda arm behind :class:`~fsm_handover.sim_backends.base.RobotInterface`."""
+    """An arm in pybullet (see the module docstring).
+
+    Args:
+        name: the robot's name (``"giver"``, ``"receiver"``).
+        client: pybullet physics client id.
+        body: the robot's body id.
+        arm_joints: names of the arm joints, in command order (any number).
+        link_index: pybullet link index by link name (base = -1).
+        joint_index: pybullet joint index by joint name.
+        T_world_base: pose of the robot base in the world (fixed).
+        gripper: its end effector (a parallel gripper or a hand).
+        cameras: its cameras by name.
+        clock: returns the simulation time [s] (the cell's ``SimClock.now``).
+        mode: ``"torque"`` or ``"position"`` (see the module docstring).
+        skin: its tactile sense, if it has one.
+        position_gain: position motor gain in ``"position"`` mode.
+    """
 
     def __init__(
         self,
@@ -115,18 +65,33 @@ class PybulletRobot:
         link_index: dict[str, int],
         joint_index: dict[str, int],
         T_world_base: np.ndarray,
-        gripper: PybulletGripper,
+        gripper: EndEffector,
         cameras: dict[str, PybulletCamera],
+        clock: Callable[[], float],
+        arm_joints: Sequence[str] = ARM_JOINTS,
+        mode: str = "torque",
+        skin: TactileSkin | None = None,
+        position_gain: float = 0.05,
     ) -> None:
+        if mode not in ARM_MODES:
+            raise BackendError(f"arm mode must be one of {ARM_MODES}, got {mode!r}")
+        missing = [j for j in arm_joints if j not in joint_index]
+        if missing:
+            raise UnknownNameError(f"joint of robot '{name}'", missing[0], list(joint_index))
         self.name = name
         self._cid = client
         self.body_id = body
         self.link_index = dict(link_index)
         self.joint_index = dict(joint_index)
-        self._arm = [joint_index[j] for j in ARM_JOINTS]
+        self.arm_joints = tuple(arm_joints)
+        self._arm = [joint_index[j] for j in self.arm_joints]
+        self.n_joints = len(self._arm)
         self._T_world_base = np.array(T_world_base, dtype=float)
         self._gripper = gripper
         self._cameras = dict(cameras)
+        self._clock = clock
+        self.mode = mode
+        self._skin = skin
         limits = [p.getJointInfo(body, j, physicsClientId=client) for j in self._arm]
         self.q_min_rad = np.array([li[8] for li in limits])
         self.q_max_rad = np.array([li[9] for li in limits])
@@ -134,22 +99,46 @@ class PybulletRobot:
         self.dq_max_radps = np.array([li[11] for li in limits])
         self._tau_hi = self.tau_max_Nm.copy()
         self._tau_lo = -self.tau_max_Nm
-        self._tau = np.zeros(7)
-        self._tau_list = [0.0] * 7
+        self._tau = np.zeros(self.n_joints)
+        self._tau_list = [0.0] * self.n_joints
+        self._q_pos: list[float] | None = None
+        self._pos_force = [float(t) for t in self.tau_max_Nm]
+        self._pos_gains = [float(position_gain)] * self.n_joints
+        self._apply = self._apply_torque if mode == "torque" else self._apply_position
 
     # -- RobotInterface -------------------------------------------------------------------
+    @property
+    def t_s(self) -> float:
+        """Simulation time [s] (the robot's controller time base)."""
+        return self._clock()
+
+    @property
+    def clock(self) -> Callable[[], float]:
+        """The simulation clock: a callable returning ``t_s`` [s]."""
+        return self._clock
+
     def read(self) -> JointState:
-        """Joint positions [rad], velocities [rad/s] and the torques applied [Nm], (7,) each."""
+        """Joint positions [rad], velocities [rad/s] and torques [Nm], (n,) each: the held
+        command in torque mode, the position motors' applied torques in position mode."""
         st = p.getJointStates(self.body_id, self._arm, physicsClientId=self._cid)
         q = np.array([s[0] for s in st])
         dq = np.array([s[1] for s in st])
-        return JointState(q_rad=q, dq_radps=dq, tau_Nm=self._tau.copy())
+        if self.mode == "torque":
+            tau = self._tau.copy()
+        else:
+            tau = np.array([s[3] for s in st])
+        return JointState(q_rad=q, dq_radps=dq, tau_Nm=tau)
 
     def command_torque(self, tau_Nm: np.ndarray) -> None:
-        """Hold ``tau_Nm`` [Nm] (7,) from the next step on, clipped to the joint limits."""
+        """Hold ``tau_Nm`` [Nm] (n,) from the next step on, clipped to the joint limits."""
+        if self.mode != "torque":
+            raise BackendError(f"{self.name}: command_torque needs mode='torque', not "
+                               f"{self.mode!r}")
         tau = np.asarray(tau_Nm, dtype=float)
-        if tau.shape != (7,):
-            raise BackendError(f"{self.name}: torque must have shape (7,), got {tau.shape}")
+        if tau.shape != (self.n_joints,):
+            raise BackendError(
+                f"{self.name}: torque must have shape ({self.n_joints},), got {tau.shape}"
+            )
         if not all(map(math.isfinite, tau.tolist())):
             raise BackendError(f"{self.name}: torque has non-finite entries: {tau.tolist()}")
         held = np.minimum(tau, self._tau_hi)  # a new array: the caller's is never held
@@ -157,24 +146,43 @@ class PybulletRobot:
         self._tau = held
         self._tau_list = held.tolist()
 
+    def command_positions(self, q_rad: np.ndarray) -> None:
+        """Joint position targets [rad] (n,) for pybullet's position motors (clipped to the
+        joint limits), applied at the next step."""
+        if self.mode != "position":
+            raise BackendError(f"{self.name}: command_positions needs mode='position', not "
+                               f"{self.mode!r}")
+        q = np.asarray(q_rad, dtype=float)
+        if q.shape != (self.n_joints,) or not np.all(np.isfinite(q)):
+            raise BackendError(
+                f"{self.name}: joint targets must be {self.n_joints} finite values, got {q_rad!r}"
+            )
+        self._q_pos = np.clip(q, self.q_min_rad, self.q_max_rad).tolist()
+
     @property
-    def gripper(self) -> PybulletGripper:
-        """The gripper."""
+    def gripper(self) -> EndEffector:
+        """The end effector (the Panda's gripper, the Allegro hand)."""
         return self._gripper
 
     @property
     def cameras(self) -> dict[str, PybulletCamera]:
-        """The cameras by name (``"wrist"``)."""
+        """The cameras by name (``"wrist"`` on a Panda, ``"side"`` in the H2R cell)."""
         return dict(self._cameras)
+
+    def tactile(self) -> TactileReading:
+        """What the robot's own skin feels now (a robot with a tactile skin only)."""
+        if self._skin is None:
+            raise BackendError(f"robot '{self.name}' has no tactile skin")
+        return self._skin.read()
 
     # -- extras ---------------------------------------------------------------------------
     @property
     def T_world_base(self) -> np.ndarray:
-        """Pose of the robot base (``panda_link0``) in the world (fixed)."""
+        """Pose of the robot base in the world (fixed)."""
         return self._T_world_base.copy()
 
     def link_id(self, link: str) -> int:
-        """pybullet link index of ``link`` (-1 for ``panda_link0``)."""
+        """pybullet link index of ``link`` (-1 for the base link)."""
         if link not in self.link_index:
             raise UnknownNameError(f"link of robot '{self.name}'", link, list(self.link_index))
         return self.link_index[link]
@@ -187,7 +195,7 @@ class PybulletRobot:
         st = p.getLinkState(
             self.body_id, idx, computeForwardKinematics=True, physicsClientId=self._cid
         )
-        return make_T(np.array(p.getMatrixFromQuaternion(st[5])).reshape(3, 3), st[4])
+        return T_from_pos_quat(st[4], st[5])
 
     def _apply_torque(self) -> None:
         p.setJointMotorControlArray(
@@ -198,14 +206,30 @@ class PybulletRobot:
             physicsClientId=self._cid,
         )
 
+    def _apply_position(self) -> None:
+        if self._q_pos is None:
+            return
+        p.setJointMotorControlArray(
+            self.body_id,
+            self._arm,
+            p.POSITION_CONTROL,
+            targetPositions=self._q_pos,
+            forces=self._pos_force,
+            positionGains=self._pos_gains,
+            physicsClientId=self._cid,
+        )
+        self._q_pos = None
+
     def reset_joints(self, q_rad: np.ndarray, gripper_width_m: float | None = None) -> None:
-        """Teleport the arm to ``q_rad`` (7,) at rest (setup and tests, not control)."""
+        """Teleport the arm to ``q_rad`` (n,) at rest, and a parallel gripper to the opening
+        ``gripper_width_m`` [m] if given (setup and tests, not control)."""
         q = np.asarray(q_rad, dtype=float)
-        if q.shape != (7,):
-            raise BackendError(f"{self.name}: q must have shape (7,), got {q.shape}")
-        for j, v in zip(self._arm, q, strict=False):
+        if q.shape != (self.n_joints,):
+            raise BackendError(f"{self.name}: q must have shape ({self.n_joints},), got {q.shape}")
+        for j, v in zip(self._arm, q, strict=True):
             p.resetJointState(self.body_id, j, float(v), 0.0, physicsClientId=self._cid)
         if gripper_width_m is not None:
-            half = float(np.clip(gripper_width_m / 2.0, 0.0, FINGER_MAX_M))
-            for j in self._gripper.finger_joints:
-                p.resetJointState(self.body_id, j, half, 0.0, physicsClientId=self._cid)
+            reset_width = getattr(self._gripper, "reset_width", None)
+            if reset_width is None:
+                raise BackendError(f"{self.name}: its end effector has no width to reset")
+            reset_width(gripper_width_m)

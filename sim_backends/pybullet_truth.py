@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pybullet as p
 
-from fsm_handover.frames import inv_T, make_T
+from fsm_handover.frames import T_from_pos_quat, inv_T
 from fsm_handover.sim_backends.errors import BackendError, UnknownNameError
 
 if TYPE_CHECKING:
@@ -96,8 +96,7 @@ class GtBox:
     truncated: bool
 
 
-def _pose(pos, orn) -> np.ndarray:
-    return make_T(np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3), pos)
+
 
 
 class PybulletTruth:
@@ -131,11 +130,11 @@ class PybulletTruth:
             return robot.T_world_link(body.link_names[link])
         if link is None or link < 0:
             pos, orn = p.getBasePositionAndOrientation(body.uid, physicsClientId=self._cid)
-            return _pose(pos, orn)
+            return T_from_pos_quat(pos, orn)
         st = p.getLinkState(
             body.uid, link, computeForwardKinematics=True, physicsClientId=self._cid
         )
-        return _pose(st[4], st[5])
+        return T_from_pos_quat(st[4], st[5])
 
     def body_velocity(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(linear [m/s], angular [rad/s]) velocity of a free body's base, world frame."""

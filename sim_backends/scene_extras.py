@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
-from fsm_handover.frames import inv_T, rpy_to_R
+from fsm_handover.frames import R_to_rpy, inv_T, quat_from_R, rpy_to_R
 from fsm_handover.sim_backends._kin import solve_ik
 from fsm_handover.sim_backends.assets import (
     TABLE_RGBA,
@@ -341,20 +341,8 @@ def set_table_look(
 # -------------------------------------------------------------------------------- plates
 
 
-def rpy_of(R: np.ndarray) -> np.ndarray:
-    """Roll-pitch-yaw [rad] with ``rpy_to_R(rpy_of(R)) == R`` for every rotation, the
-    gimbal-lock poses (pitch ±90°) included (roll is then 0)."""
-    R = np.asarray(R, dtype=float)
-    sp = -R[2, 0]
-    if abs(sp) < 1.0 - 1e-9:
-        pitch = math.asin(sp)
-        roll = math.atan2(R[2, 1], R[2, 2])
-        yaw = math.atan2(R[1, 0], R[0, 0])
-    else:
-        pitch = math.copysign(math.pi / 2, sp)
-        roll = 0.0
-        yaw = math.atan2(-R[0, 1], R[1, 1])
-    return np.array([roll, pitch, yaw])
+# the former name of frames.R_to_rpy (tests/perception/test_calibration_scene.py imports it)
+rpy_of = R_to_rpy
 
 
 def grid_plate_obj_text(side_m: float, thickness_m: float, mtl_name: str, n: int = 8) -> str:
@@ -402,9 +390,9 @@ def grid_plate_obj_text(side_m: float, thickness_m: float, mtl_name: str, n: int
 
 
 def _origin_xml(T: np.ndarray) -> str:
-    rpy = rpy_of(T[:3, :3])
+    rpy = R_to_rpy(T[:3, :3])
     if not np.allclose(rpy_to_R(rpy), T[:3, :3], atol=1e-9):  # pragma: no cover - a bug
-        raise BackendError(f"rpy_of failed for {T[:3, :3].tolist()}")
+        raise BackendError(f"R_to_rpy failed for {T[:3, :3].tolist()}")
     xyz = " ".join(f"{float(v):.9g}" for v in T[:3, 3])
     return f'<origin xyz="{xyz}" rpy="{" ".join(f"{float(v):.12g}" for v in rpy)}"/>'
 
@@ -494,12 +482,10 @@ def add_textured_plates(
     urdf_path = root / f"{stem}_{hashlib.sha1(text).hexdigest()[:12]}.urdf"
     _write_atomic(urdf_path, text)
     T = np.asarray(T_world_body, dtype=float)
-    from fsm_handover.sim_backends.pybullet_backend import _quat
-
     uid = p.loadURDF(
         str(urdf_path),
         basePosition=T[:3, 3].tolist(),
-        baseOrientation=_quat(T[:3, :3]),
+        baseOrientation=quat_from_R(T[:3, :3]),
         useFixedBase=True,
         physicsClientId=backend.client_id,
     )

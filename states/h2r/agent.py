@@ -25,25 +25,19 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from fsm_handover.controllers import JointImpedance, MomentumObserver, RobotModel
+from fsm_handover.controllers.reach_qp import ReachGoal, ReachOutput, ReachQP
+from fsm_handover.controllers.trajectory import min_jerk
 from fsm_handover.errors import ConfigError, SolverError
+from fsm_handover.sim_backends.allegro_hand import HAND_CLOSED_RAD
 from fsm_handover.sim_backends.h2r_assets import FINGER_JOINTS, HAND_OPEN_RAD
-from fsm_handover.sim_backends.h2r_cell import TactileReading
-from fsm_handover.states.h2r.reach_qp import ReachGoal, ReachOutput, ReachQP
+from fsm_handover.sim_backends.tactile import TactileReading
 from fsm_handover.states.h2r.tracker import ObjectEstimate, ObjectTracker
 
-# the pre-shape of the reach: fingers straight, thumb along the palm's +y (towards the
-# object's free end), below the grip point: nothing in the way of the object
+# the pre-shape of the reach (the hand's open posture, its ``open()``): fingers straight,
+# thumb along the palm's +y (towards the object's free end), below the grip point: nothing
+# in the way of the object; the power grasp HAND_CLOSED_RAD is the hand's ``close()``
 HAND_PRESHAPE_RAD: tuple[float, ...] = HAND_OPEN_RAD
-# a power grasp: fingers flexed, thumb opposed and flexed (targets beyond contact; the
-# force limit stops each joint on the object)
-HAND_CLOSED_RAD: tuple[float, ...] = (
-    0.0, 1.5, 1.5, 1.2,  # index
-    1.396, 0.9, 1.2, 1.2,  # thumb
-    0.0, 1.5, 1.5, 1.2,  # middle
-    0.0, 1.5, 1.5, 1.2,  # ring
-)
-if len(HAND_CLOSED_RAD) != len(FINGER_JOINTS):  # pragma: no cover - a definition bug
-    raise ConfigError("HAND_CLOSED_RAD must have one value per hand joint")
+__all__ = ["HAND_CLOSED_RAD", "HAND_PRESHAPE_RAD", "ReceiverAgent", "ReceiverIO"]
 
 
 @dataclass(frozen=True)
@@ -177,20 +171,22 @@ class ArmGains:
     compliant_scale: float = 0.25
 
 
-def _min_jerk(tau: float) -> float:
-    t = min(max(tau, 0.0), 1.0)
-    return t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
+def _clamped_min_jerk(tau: float) -> float:
+    """Min-jerk position ``s`` at ``tau``, held at 0 before and 1 after the motion."""
+    return min_jerk(min(max(tau, 0.0), 1.0))[0]
 
 
 class ReceiverAgent:
     """The receiver's controllers and perception behind :class:`ReceiverIO`.
 
     Args:
-        robot: the robot interface (``read``, ``command_torque``, ``hand``, ``cameras``,
-            ``tactile``).
+        robot: the robot interface, the only part of the cell the agent gets (``read``,
+            ``command_torque``, ``t_s``, ``gripper``: the hand as an end effector,
+            ``cameras["side"]``, ``tactile``).
         urdf_path: the robot's URDF (the same file the backend loaded).
         detector: a detector plugin instance (``setup``/``detect``).
-        clock: returns simulation time [s].
+        clock: returns simulation time [s]; default: the robot interface's ``t_s`` (pass
+            nothing that refers to the cell: the agent must not reach it).
         dt_s: control period [s]; ik_every: QP every this many control ticks.
         q_home_rad: home (and retract) configuration (6,).
         reach_qp_kwargs: extra :class:`ReachQP` arguments.
@@ -201,7 +197,7 @@ class ReceiverAgent:
         robot: Any,
         urdf_path: str,
         detector: Any,
-        clock: Callable[[], float],
+        clock: Callable[[], float] | None = None,
         *,
         dt_s: float = 0.001,
         ik_every: int = 4,
@@ -215,7 +211,7 @@ class ReceiverAgent:
         reach_tol_rad: float = 0.05,
     ) -> None:
         self.robot = robot
-        self.clock = clock
+        self.clock = clock if clock is not None else _clock_of(robot)
         self.dt_s = float(dt_s)
         self.ik_every = int(ik_every)
         if self.ik_every < 1:
@@ -430,14 +426,15 @@ class ReceiverAgent:
 
     # ------------------------------------------------------------------ hand
     def open_hand(self) -> None:
-        """Open the hand into the reach pre-shape."""
-        self.robot.hand.command(np.array(HAND_PRESHAPE_RAD), self._hand_force)
+        """Open the hand into the reach pre-shape (its ``open()``, at its own force limit)."""
+        self.robot.gripper.open()
         self._closing = False
         self._hand_still_since = None
 
     def close_hand(self) -> None:
-        """Close the hand in a power grasp (each joint stops at its force limit)."""
-        self.robot.hand.command(np.array(HAND_CLOSED_RAD), self._hand_force)
+        """Close the hand in a power grasp (each joint stops at its force limit: the agent's
+        ``hand_force_limit_Nm``, or the hand's own when that is None)."""
+        self.robot.gripper.close(self._hand_force)
         self._closing = True
         self._hand_still_since = None
 
@@ -481,7 +478,7 @@ class ReceiverAgent:
             self.q_ref = self.q_ref + self._dq_ref * self.dt_s
         elif mode == "lift" and self._lift is not None:
             T0, T1, t0, t1 = self._lift
-            s = _min_jerk((t - t0) / max(t1 - t0, 1e-9))
+            s = _clamped_min_jerk((t - t0) / max(t1 - t0, 1e-9))
             p_goal = (1 - s) * T0[:3, 3] + s * T1[:3, 3]
             if self._tick % self.ik_every == 0:
                 goal = ReachGoal(p_goal, T0[:3, 1], T0[:3, 0], np.zeros((0, 3)))
@@ -493,7 +490,7 @@ class ReceiverAgent:
             self.q_ref = self.q_ref + self._dq_ref * self.dt_s
         elif mode == "joint" and self._joint is not None:
             qa, qb, t0, t1 = self._joint
-            s = _min_jerk((t - t0) / max(t1 - t0, 1e-9))
+            s = _clamped_min_jerk((t - t0) / max(t1 - t0, 1e-9))
             q_new = qa + s * (qb - qa)
             self._dq_ref = (q_new - self.q_ref) / self.dt_s
             self.q_ref = q_new
@@ -509,10 +506,15 @@ class ReceiverAgent:
         self._load_f += a * (-float(f[2]) - self._load_f)
         # hand settling
         if self._tick % 10 == 0:
-            _, dqh = self.robot.hand.read()
-            self._hand_speed = float(np.abs(dqh).max())
-            if self._hand_speed < 0.05:
+            hand = self.robot.gripper.state()
+            self._hand_speed = hand.speed_radps
+            if not hand.moving:
                 if self._hand_still_since is None:
                     self._hand_still_since = t
             else:
                 self._hand_still_since = None
+
+
+def _clock_of(robot: Any) -> Callable[[], float]:
+    """The simulation time of ``robot``'s interface as a clock callable."""
+    return lambda: robot.t_s

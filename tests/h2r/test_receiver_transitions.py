@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fsm_handover.agent import AgentContext
-from fsm_handover.sim_backends.h2r_cell import TactileReading
+from fsm_handover.sim_backends.tactile import TactileReading
 from fsm_handover.states.h2r.agent import HandStatus, ReachPreview, ReachStatus
 from fsm_handover.states.h2r.machine import TRANSITIONS, build_receiver_machine
 from fsm_handover.states.h2r.tracker import ObjectEstimate

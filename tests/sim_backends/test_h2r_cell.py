@@ -1,0 +1,228 @@
+"""The H2R cell behind the one backend protocol: robot(name), the end effector, the camera
+mount, the human's interface, the clock; and the receiver agent built from the robot
+interface alone (an object-graph test: it can reach neither the cell nor its truth)."""
+
+from __future__ import annotations
+
+import gc
+import sys
+import types
+
+import numpy as np
+import pytest
+
+from fsm_handover.frames import make_T
+from fsm_handover.perception import ObjectColorDetector
+from fsm_handover.sim_backends import base
+from fsm_handover.sim_backends.allegro_hand import AllegroHand, HandState
+from fsm_handover.sim_backends.clock import SimClock
+from fsm_handover.sim_backends.errors import BackendError, UnknownNameError
+from fsm_handover.sim_backends.h2r_cell import H2RCell, H2RCellConfig
+from fsm_handover.sim_backends.h2r_truth import H2RTruth
+from fsm_handover.sim_backends.human import Human, HumanConfig, SimulatedHuman
+from fsm_handover.sim_backends.pybullet_backend import PybulletBackend
+from fsm_handover.sim_backends.pybullet_camera import WorldMount
+from fsm_handover.sim_backends.pybullet_robot import PybulletRobot
+from fsm_handover.sim_backends.tactile import TactileReading
+from fsm_handover.states.h2r.agent import ReceiverAgent
+
+
+def _reachable(root) -> list:
+    """Every object reachable from ``root`` through references (classes, modules and module
+    namespaces, e.g. a function's globals, are shared code rather than state: not followed;
+    a closure is followed)."""
+    code = {id(vars(m)) for m in list(sys.modules.values()) if m is not None}
+    seen, todo, out = {id(root)}, [root], []
+    while todo:
+        obj = todo.pop()
+        out.append(obj)
+        for ref in gc.get_referents(obj):
+            if isinstance(ref, (type, types.ModuleType)) or id(ref) in seen or id(ref) in code:
+                continue
+            seen.add(id(ref))
+            todo.append(ref)
+    return out
+
+
+@pytest.fixture(scope="module")
+def cell():
+    """A cell whose arm holds its pose on position motors (so the tests need no controller)."""
+    c = H2RCell(H2RCellConfig(arm_mode="position", seed=3))
+    yield c
+    c.close()
+
+
+def _hold_and_step(cell: H2RCell, n: int) -> None:
+    robot = cell.robot("receiver")
+    q0 = np.asarray(cell.cfg.q0_rad)
+    for _ in range(n):
+        robot.command_positions(q0)
+        cell.step()
+
+
+def test_cell_implements_the_backend_protocol(cell):
+    """H2RCell is a Backend: robot(name) gives the receiver's RobotInterface (the same
+    PybulletRobot class as the robot-to-robot arms, six joints here), its end effector, its
+    side camera and clock; an unknown robot name lists the known ones."""
+    assert isinstance(cell, base.Backend)
+    robot = cell.robot("receiver")
+    assert isinstance(robot, PybulletRobot)
+    assert isinstance(robot, base.RobotInterface)
+    assert robot.n_joints == 6
+    assert isinstance(robot.gripper, base.EndEffector)
+    assert isinstance(robot.gripper, AllegroHand)
+    assert isinstance(robot.cameras["side"], base.Camera)
+    assert cell.robot_names == ("receiver",)
+    assert robot.t_s == cell.t_s
+    with pytest.raises(UnknownNameError, match="receiver"):
+        cell.robot("giver")
+    js = robot.read()
+    assert js.q_rad.shape == js.dq_radps.shape == js.tau_Nm.shape == (6,)
+    with pytest.raises(BackendError, match="mode='torque'"):
+        robot.command_torque(np.zeros(6))
+
+
+def test_one_arm_class_for_both_cells(cell):
+    """The Panda of the robot-to-robot backend is the same class with seven joints, and its
+    gripper is an end effector reporting its width like the Franka gripper."""
+    with PybulletBackend() as b:
+        panda = b.robot("giver")
+        assert type(panda) is type(cell.robot("receiver"))
+        assert panda.n_joints == 7
+        g = panda.gripper
+        assert isinstance(g, base.Gripper)
+        assert isinstance(g, base.EndEffector)
+        st = g.state()
+        assert isinstance(st, base.EndEffectorState)
+        assert st.width_m == pytest.approx(g.width_m)
+        assert st.closed_fraction == pytest.approx(1.0 - g.width_m / 0.08)
+        g.close(20.0)
+        for _ in range(1500):
+            b.step()
+        st = g.state()
+        assert st.width_m < 0.002
+        assert st.closed_fraction > 0.97
+        assert not st.moving
+        assert not st.holding
+        g.open()
+        for _ in range(1500):
+            b.step()
+        st = g.state()
+        assert st.width_m > 0.078
+        assert not st.holding
+
+
+def test_hand_is_an_end_effector_that_closes_and_opens(cell):
+    """close() drives the hand into its power grasp (closed fraction up, stops moving; an
+    empty hand holds nothing), open() back to the pre-shape; state() reports joints."""
+    hand = cell.robot("receiver").gripper
+    st = hand.state()
+    assert isinstance(st, HandState)
+    assert st.q_rad.shape == (16,)
+    assert st.closed_fraction < 0.05
+    assert not st.holding
+    hand.close(0.4)
+    _hold_and_step(cell, 50)
+    assert hand.state().moving
+    _hold_and_step(cell, 1200)
+    st = hand.state()
+    assert st.closed_fraction > 0.5
+    assert not st.moving
+    assert st.speed_radps == pytest.approx(float(np.abs(st.dq_radps).max()))
+    hand.open()
+    _hold_and_step(cell, 1200)
+    st = hand.state()
+    assert st.closed_fraction < 0.1
+    assert not st.holding
+
+
+def test_fixed_camera_is_a_camera_on_a_world_mount(cell):
+    """The side camera is the one camera class on a world mount: its frames carry the
+    configured look-at pose and the clock's time; it has no hand mount."""
+    cam = cell.robot("receiver").cameras["side"]
+    assert isinstance(cam.mount, WorldMount)
+    np.testing.assert_allclose(cam.T_base_cam(), cell.cfg.camera.T_base_cam(), atol=1e-15)
+    np.testing.assert_allclose(cam.T_world_cam(), cell.T_world_base @ cam.T_base_cam(),
+                               atol=1e-12)
+    frame = cam.capture()
+    assert frame.t_s == cell.t_s
+    assert frame.rgb.shape == (cell.cfg.camera.height_px, cell.cfg.camera.width_px, 3)
+    np.testing.assert_array_equal(frame.T_base_cam, cam.T_base_cam())
+    with pytest.raises(BackendError, match="T_hand_cam"):
+        _ = cam.T_hand_cam
+
+
+def test_human_is_a_part_with_its_own_interface():
+    """The human is a Human: it approaches, presents, holds the object (the truth agrees),
+    and its phase log records each change with its time."""
+    T_present = make_T(np.eye(3), [0.05, -0.40, 0.15])  # in front of the robot
+    cfg = H2RCellConfig(arm_mode="position", T_base_obj_present=tuple(map(tuple, T_present)),
+                        human=HumanConfig(start_delay_s=0.05, approach_s=0.2))
+    with H2RCell(cfg) as cell:
+        human = cell.human
+        assert isinstance(human, Human)
+        assert isinstance(human, SimulatedHuman)
+        assert human.phase == "waiting"
+        assert human.holding
+        _hold_and_step(cell, 400)
+        assert human.phase == "present"
+        assert human.holding
+        assert cell.truth.human_holding()
+        assert [ph for _, ph, _ in human.phase_log] == ["approach", "present"]
+        assert human.phase_log[0][0] == pytest.approx(0.05)
+        assert human.support_N > 0.0  # it carries the object's weight
+        tac = cell.robot("receiver").tactile()
+        assert isinstance(tac, TactileReading)
+        assert tac.t_s == cell.t_s
+
+
+def test_clock_and_step_guard():
+    """t_s is steps times dt_s from the shared clock; a closed cell refuses to step."""
+    clock = SimClock(0.002)
+    clock.n = 3
+    assert clock.now() == 3 * 0.002
+    with pytest.raises(BackendError):
+        SimClock(0.0)
+    cell = H2RCell(H2RCellConfig(arm_mode="position", dt_s=0.002))
+    try:
+        for _ in range(5):
+            cell.step()
+        assert cell.n_steps == 5
+        assert cell.t_s == 5 * 0.002
+        assert cell.dt_s == 0.002
+        assert cell.robot("receiver").t_s == cell.t_s
+    finally:
+        cell.close()
+    cell.close()  # idempotent
+    with pytest.raises(BackendError, match="closed H2RCell"):
+        cell.step()
+
+
+def _forbidden(cell: H2RCell) -> set[int]:
+    return {id(cell), id(cell.truth), id(cell.human)}
+
+
+def _owners(objs: list) -> list[str]:
+    return [type(o).__name__ for o in objs
+            if isinstance(o, (H2RCell, H2RTruth, SimulatedHuman, PybulletBackend))]
+
+
+def test_receiver_agent_reaches_neither_the_cell_nor_its_truth():
+    """The receiver agent built from the robot interface alone (its clock the robot's
+    t_s) reaches no H2RCell, truth, human or backend object, whether it is given
+    cell.robot("receiver") or the transitional cell.robot; a clock that closes over the
+    cell would be caught (the walk is not blind)."""
+    with H2RCell(H2RCellConfig(seed=4)) as cell:
+        urdf = str(cell.assets.robot_urdf)
+        for robot in (cell.robot("receiver"), cell.robot):
+            agent = ReceiverAgent(robot, urdf, ObjectColorDetector(),
+                                  q_home_rad=cell.cfg.q0_rad)
+            objs = _reachable(agent)
+            ids = {id(o) for o in objs}
+            assert id(cell.robot("receiver")) in ids  # it has its robot ...
+            assert not ids & _forbidden(cell), "the agent can reach the cell or its truth"
+            assert _owners(objs) == [], _owners(objs)
+            assert agent.clock() == cell.t_s
+        leaky = ReceiverAgent(cell.robot("receiver"), urdf, ObjectColorDetector(),
+                              lambda: cell.t_s, q_home_rad=cell.cfg.q0_rad)
+        assert "H2RCell" in _owners(_reachable(leaky))
