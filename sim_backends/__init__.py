@@ -1,4 +1,12 @@
-"""fsm_handover.sim_backends: the backend protocol and the pybullet backend.
+"""fsm_handover.sim_backends: the backend protocol and the two pybullet cells.
+
+Both cells implement :class:`~.base.Backend` (``robot(name)``, ``truth``, the clock) from
+the same parts, a module per concept: :mod:`.clock` (the simulation clock and the step
+guard), :mod:`.pybullet_robot` (one arm class for any joint count), :mod:`.panda_gripper`
+and :mod:`.allegro_hand` (the two :class:`~.base.EndEffector` s), :mod:`.pybullet_camera`
+(one camera on a world or link mount), :mod:`.tactile`; the robot-to-robot cell is
+:mod:`.pybullet_backend` with :mod:`.pybullet_truth`, the human-to-robot one
+:mod:`.h2r_cell` with :mod:`.human` and :mod:`.h2r_truth`.
 
 The pybullet backend registers itself as backend plugin ``"pybullet"`` when pybullet
 imports; without pybullet only the protocol (:mod:`.base`) is available.
