@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fsm_handover.controllers.trajectory import min_jerk
 from fsm_handover.frames import inv_T, make_T
 from fsm_handover.sim_backends._kin import computed_torque, solve_ik
 from fsm_handover.sim_backends.assets import T_hand_shaft_grasp
@@ -15,11 +16,10 @@ R_HAND_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
 
 
 def _min_jerk(t: float, T: float) -> tuple[float, float, float]:
-    s = min(max(t / T, 0.0), 1.0)
-    pos = 10 * s**3 - 15 * s**4 + 6 * s**5
-    vel = (30 * s**2 - 60 * s**3 + 30 * s**4) / T if t < T else 0.0
-    acc = (60 * s - 180 * s**2 + 120 * s**3) / T**2 if t < T else 0.0
-    return pos, vel, acc
+    """Min-jerk position, speed [1/s] and acceleration [1/s^2] at ``t`` of a motion of
+    ``T`` [s], held at rest before and after it."""
+    s, ds, dds = min_jerk(min(max(t / T, 0.0), 1.0))
+    return s, ds / T, dds / T**2
 
 
 def _angle_deg(R: np.ndarray) -> float:
