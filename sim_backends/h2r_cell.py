@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
-from fsm_handover.frames import T_from_pos_quat, inv_T, make_T, quat_from_R, rot_z
+from fsm_handover.frames import inv_T, make_T, quat_from_R, rot_z
 from fsm_handover.sim_backends.allegro_hand import AllegroHand, HandConfig
 from fsm_handover.sim_backends.clock import SteppedCell
 from fsm_handover.sim_backends.errors import BackendError, UnknownNameError
@@ -41,37 +41,19 @@ from fsm_handover.sim_backends.h2r_assets import (
     object_spec,
 )
 from fsm_handover.sim_backends.h2r_truth import H2RTruth
-from fsm_handover.sim_backends.human import HUMAN_PHASES, HumanConfig, SimulatedHuman
+from fsm_handover.sim_backends.human import HumanConfig, SimulatedHuman
 from fsm_handover.sim_backends.pybullet_camera import (
     FixedCameraConfig,
     PybulletCamera,
     WorldMount,
 )
 from fsm_handover.sim_backends.pybullet_robot import ARM_MODES, PybulletRobot
-from fsm_handover.sim_backends.tactile import FINGER_OF_LINK, TactileReading, TactileSkin
+from fsm_handover.sim_backends.tactile import TactileSkin
 
 ROBOT_NAME = "receiver"
 CAMERA_NAME = "side"
 
-# Transitional re-exports (these moved; callers outside sim_backends/ switch to the new
-# modules, then they go): quat_from_R and T_from_pos_quat -> fsm_handover.frames,
-# FixedCameraConfig -> .pybullet_camera, HandConfig -> .allegro_hand, HumanConfig and
-# HUMAN_PHASES -> .human, TactileReading and FINGER_OF_LINK -> .tactile.
-__all__ = [
-    "ARM_MODES",
-    "CAMERA_NAME",
-    "FINGER_OF_LINK",
-    "HUMAN_PHASES",
-    "ROBOT_NAME",
-    "FixedCameraConfig",
-    "H2RCell",
-    "H2RCellConfig",
-    "HandConfig",
-    "HumanConfig",
-    "T_from_pos_quat",
-    "TactileReading",
-    "quat_from_R",
-]
+__all__ = ["CAMERA_NAME", "ROBOT_NAME", "H2RCell", "H2RCellConfig"]
 
 
 @dataclass(frozen=True)
@@ -104,29 +86,6 @@ class H2RCellConfig:
             raise BackendError("T_base_obj_present must be a 4x4 rigid transform")
         if len(self.q0_rad) != len(ARM_JOINTS):
             raise BackendError(f"q0_rad must have {len(ARM_JOINTS)} values, got {len(self.q0_rad)}")
-
-
-class _RobotLookup:
-    """``cell.robot``: called with a name, the protocol's ``robot(name)``; used as an object,
-    the receiver's interface itself (its attributes are forwarded).
-
-    Transitional: the attribute ``cell.robot`` was the receiver's interface before the cell
-    implemented ``robot(name)``; once every caller writes ``cell.robot("receiver")`` this
-    class goes and ``robot`` becomes a plain method. It holds the interfaces only.
-    """
-
-    __slots__ = ("_robots",)
-
-    def __init__(self, robots: dict[str, PybulletRobot]) -> None:
-        self._robots = robots
-
-    def __call__(self, name: str) -> PybulletRobot:
-        if name not in self._robots:
-            raise UnknownNameError("robot", name, list(self._robots))
-        return self._robots[name]
-
-    def __getattr__(self, attr: str):
-        return getattr(self._robots[ROBOT_NAME], attr)
 
 
 class H2RCell(SteppedCell):
@@ -216,7 +175,6 @@ class H2RCell(SteppedCell):
         )
         self._robots = {ROBOT_NAME: receiver}
         self._robot_list = [receiver]
-        self._robot_lookup = _RobotLookup(self._robots)
         receiver.reset_joints(np.asarray(c.q0_rad))
         self.hand.reset(np.array(HAND_OPEN_RAD))
         self.hand.open()
@@ -252,12 +210,11 @@ class H2RCell(SteppedCell):
         p.stepSimulation(physicsClientId=self.cid)
         self._tick()
 
-    @property
-    def robot(self) -> _RobotLookup:
-        """``robot(name)``: the interface of robot ``name`` (``"receiver"``), the only thing
-        an agent gets. (Still usable as the receiver's interface itself, for the callers
-        that read the former attribute; see :class:`_RobotLookup`.)"""
-        return self._robot_lookup
+    def robot(self, name: str) -> PybulletRobot:
+        """The interface of robot ``name`` (``"receiver"``), the only thing an agent gets."""
+        if name not in self._robots:
+            raise UnknownNameError("robot", name, list(self._robots))
+        return self._robots[name]
 
     @property
     def robot_names(self) -> tuple[str, ...]:

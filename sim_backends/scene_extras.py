@@ -341,10 +341,6 @@ def set_table_look(
 # -------------------------------------------------------------------------------- plates
 
 
-# the former name of frames.R_to_rpy (tests/perception/test_calibration_scene.py imports it)
-rpy_of = R_to_rpy
-
-
 def grid_plate_obj_text(side_m: float, thickness_m: float, mtl_name: str, n: int = 8) -> str:
     """OBJ text of a square plate whose textured front face (z = 0, u right, v up) is an
     ``n`` x ``n`` grid of quads, so that a renderer interpolating texture coordinates

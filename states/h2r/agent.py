@@ -2,9 +2,11 @@
 
 :class:`ReceiverAgent` composes, for the UR3 + Allegro hand behind a robot interface:
 
-- perception: the fixed camera, a detector plugin and the :class:`~.tracker.ObjectTracker`,
-  run at the camera rate while switched on;
-- the arm: a kinematic reference ``q_ref`` driven by the :class:`~.reach_qp.ReachQP` (reach),
+- perception: the fixed camera, a detector plugin and the
+  :class:`~fsm_handover.perception.object_tracker.ObjectTracker`, run at the camera rate
+  while switched on;
+- the arm: a kinematic reference ``q_ref`` driven by the
+  :class:`~fsm_handover.controllers.reach_qp.ReachQP` (reach),
   a straight Cartesian lift, or a min-jerk joint motion (retract), tracked by joint impedance
   (gravity and Coriolis compensated, Pinocchio model of the same URDF) with stiff or
   compliant gains; a :class:`~fsm_handover.controllers.MomentumObserver` estimates the wrench
@@ -28,10 +30,10 @@ from fsm_handover.controllers import JointImpedance, MomentumObserver, RobotMode
 from fsm_handover.controllers.reach_qp import ReachGoal, ReachOutput, ReachQP
 from fsm_handover.controllers.trajectory import min_jerk
 from fsm_handover.errors import ConfigError, SolverError
+from fsm_handover.perception.object_tracker import ObjectEstimate, ObjectTracker
 from fsm_handover.sim_backends.allegro_hand import HAND_CLOSED_RAD
 from fsm_handover.sim_backends.h2r_assets import FINGER_JOINTS, HAND_OPEN_RAD
 from fsm_handover.sim_backends.tactile import TactileReading
-from fsm_handover.states.h2r.tracker import ObjectEstimate, ObjectTracker
 
 # the pre-shape of the reach (the hand's open posture, its ``open()``): fingers straight,
 # thumb along the palm's +y (towards the object's free end), below the grip point: nothing

@@ -8,14 +8,15 @@ import pytest
 from fsm_handover.agent import AgentContext
 from fsm_handover.controllers.reach_qp import ReachGoal, ReachQP
 from fsm_handover.errors import ConfigError
+from fsm_handover.perception.object_tracker import ObjectEstimate
 from fsm_handover.scenarios import load_scenario
 from fsm_handover.scenarios.h2r.build import build_receiver, cell_config
 from fsm_handover.scenarios.h2r.presentation import sample_presentation
-from fsm_handover.sim_backends.h2r_cell import H2RCell, TactileReading
+from fsm_handover.sim_backends.h2r_cell import H2RCell
+from fsm_handover.sim_backends.tactile import TactileReading
 from fsm_handover.states.h2r.agent import ReachLeg, ReachPreview, ReachStatus
 from fsm_handover.states.h2r.geometry import front_approach, front_approaches
 from fsm_handover.states.h2r.reach import Reach
-from fsm_handover.states.h2r.tracker import ObjectEstimate
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "human_to_robot.yaml"
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from fsm_handover.agent import AgentContext
+from fsm_handover.perception.object_tracker import ObjectEstimate
 from fsm_handover.sim_backends.tactile import TactileReading
 from fsm_handover.states.h2r.agent import HandStatus, ReachPreview, ReachStatus
 from fsm_handover.states.h2r.machine import TRANSITIONS, build_receiver_machine
-from fsm_handover.states.h2r.tracker import ObjectEstimate
 
 NONE = TactileReading(0.0, (), False, False, False, False, 0)
 GRIP = replace(NONE, links=("grip_pad", "palm_link"), grip=True, palm=True)

@@ -10,7 +10,7 @@ import pytest
 
 from fsm_handover.cli import main
 from fsm_handover.errors import ConfigError
-from fsm_handover.frames import rpy_to_R
+from fsm_handover.frames import R_to_rpy, rpy_to_R
 from fsm_handover.perception import CameraCalibration, save_calibration
 from fsm_handover.perception.calibration_scene import (
     TARGET_FIRST_ID,
@@ -25,7 +25,6 @@ from fsm_handover.scenarios import load_scenario
 from fsm_handover.scenarios.shaft_r2r.cell import GIVER_CAMERA_MOUNT
 from fsm_handover.sim_backends.cell_config import CellConfig
 from fsm_handover.sim_backends.pybullet_backend import PybulletBackend
-from fsm_handover.sim_backends.scene_extras import rpy_of
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "shaft_handover_cse.yaml"
 
@@ -146,12 +145,12 @@ def test_scenario_cameras_reach_the_cell():
     assert cell.giver.camera.mount_xyz_m == GIVER_CAMERA_MOUNT[0]
 
 
-def test_rpy_of_inverts_rpy_to_r_everywhere():
-    """rpy_of is an inverse of rpy_to_R for random and gimbal-locked rotations."""
+def test_r_to_rpy_inverts_rpy_to_r_everywhere():
+    """R_to_rpy is an inverse of rpy_to_R for random and gimbal-locked rotations."""
     rng = np.random.default_rng(1)
     rots = [rpy_to_R(rng.uniform(-np.pi, np.pi, 3)) for _ in range(50)]
     rots += [
         rpy_to_R([r, s * np.pi / 2, y]) for r, y in rng.uniform(-3, 3, (10, 2)) for s in (-1, 1)
     ]
     for R in rots:
-        assert np.allclose(rpy_to_R(rpy_of(R)), R, atol=1e-9)
+        assert np.allclose(rpy_to_R(R_to_rpy(R)), R, atol=1e-9)

@@ -209,12 +209,11 @@ def _owners(objs: list) -> list[str]:
 
 def test_receiver_agent_reaches_neither_the_cell_nor_its_truth():
     """The receiver agent built from the robot interface alone (its clock the robot's
-    t_s) reaches no H2RCell, truth, human or backend object, whether it is given
-    cell.robot("receiver") or the transitional cell.robot; a clock that closes over the
+    t_s) reaches no H2RCell, truth, human or backend object; a clock that closes over the
     cell would be caught (the walk is not blind)."""
     with H2RCell(H2RCellConfig(seed=4)) as cell:
         urdf = str(cell.assets.robot_urdf)
-        for robot in (cell.robot("receiver"), cell.robot):
+        for robot in (cell.robot("receiver"),):
             agent = ReceiverAgent(robot, urdf, ObjectColorDetector(),
                                   q_home_rad=cell.cfg.q0_rad)
             objs = _reachable(agent)
@@ -226,3 +225,22 @@ def test_receiver_agent_reaches_neither_the_cell_nor_its_truth():
         leaky = ReceiverAgent(cell.robot("receiver"), urdf, ObjectColorDetector(),
                               lambda: cell.t_s, q_home_rad=cell.cfg.q0_rad)
         assert "H2RCell" in _owners(_reachable(leaky))
+
+
+def test_the_scenarios_receiver_reaches_neither_the_cell_nor_its_truth():
+    """The receiver the h2r kind builds for an episode (its agent, context, machine and
+    camera-only detector) reaches no cell, truth, human or backend object."""
+    from pathlib import Path
+
+    from fsm_handover.scenarios import load_scenario
+    from fsm_handover.scenarios.h2r.build import build_receiver, cell_config
+    from fsm_handover.scenarios.h2r.presentation import sample_presentation
+
+    example = Path(__file__).resolve().parents[2] / "examples" / "human_to_robot.yaml"
+    sc = load_scenario(example, ["perception.detector.name=h2r_color"])
+    with H2RCell(cell_config(sc, sample_presentation(sc, 2), 2)) as cell:
+        agent = build_receiver(sc, cell, 2)
+        objs = _reachable(agent)
+        assert id(cell.robot("receiver")) in {id(o) for o in objs}
+        assert not {id(o) for o in objs} & _forbidden(cell)
+        assert _owners(objs) == [], _owners(objs)

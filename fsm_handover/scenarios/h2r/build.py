@@ -31,12 +31,10 @@ def mount_capsule(height_m: float) -> tuple[tuple[tuple[float, ...], ...], float
 
 def cell_config(sc: HumanToRobotScenario, pres: Presentation, seed: int) -> Any:
     """The cell's configuration for one presentation."""
-    from fsm_handover.sim_backends.h2r_cell import (
-        FixedCameraConfig,
-        H2RCellConfig,
-        HandConfig,
-        HumanConfig,
-    )
+    from fsm_handover.sim_backends.allegro_hand import HandConfig
+    from fsm_handover.sim_backends.h2r_cell import H2RCellConfig
+    from fsm_handover.sim_backends.human import HumanConfig
+    from fsm_handover.sim_backends.pybullet_camera import FixedCameraConfig
 
     h, c = sc.human, sc.robots.receiver.camera
     return H2RCellConfig(
@@ -68,10 +66,10 @@ def build_detector(sc: HumanToRobotScenario, cell: Any, seed: int) -> Any:
     d = sc.perception.detector
     cls = plugins.get("detector", d.name, key="perception.detector.name")
     if d.name == "oracle":
-        name = cell.spec.name
+        name, camera, truth = cell.spec.name, cell.robot("receiver").cameras["side"], cell.truth
 
         def project() -> list:
-            box = cell.truth.object_box_px(cell.camera)
+            box = truth.object_box_px(camera)
             return [] if box is None else [Detection(name, box)]
 
         return cls(project, miss_rate=d.miss_rate, jitter_px=d.jitter_px, seed=int(seed) + 2)
@@ -120,8 +118,7 @@ def build_receiver(sc: HumanToRobotScenario, cell: Any, seed: int) -> H2RAgent:
 
     c = sc.controllers
     io = ReceiverAgent(
-        cell.robot, str(cell.assets.robot_urdf), build_detector(sc, cell, seed),
-        lambda: cell.t_s,
+        cell.robot("receiver"), str(cell.assets.robot_urdf), build_detector(sc, cell, seed),
         dt_s=sc.backend.dt_s, ik_every=c.ik_every, q_home_rad=sc.robots.receiver.q0_rad,
         gains=ArmGains(compliant_scale=c.compliant_scale),
         reach_qp_kwargs={"margin_m": c.margin_m, "q_window_rad": REACH_Q_WINDOW_RAD,

@@ -119,7 +119,8 @@ class HandoverReachEnv(gym.Env):
     # ------------------------------------------------------------------ helpers
     def _make_cell(self, seed: int):
         from fsm_handover.scenarios.h2r.presentation import presentation_pose
-        from fsm_handover.sim_backends.h2r_cell import H2RCell, H2RCellConfig, HumanConfig
+        from fsm_handover.sim_backends.h2r_cell import H2RCell, H2RCellConfig
+        from fsm_handover.sim_backends.human import HumanConfig
 
         rng = np.random.default_rng([seed, 7])
         s = self.spawn
@@ -137,11 +138,11 @@ class HandoverReachEnv(gym.Env):
         return H2RCell(cfg)
 
     def _obs(self) -> tuple[np.ndarray, dict[str, Any]]:
-        from fsm_handover.sim_backends.h2r_cell import quat_from_R
+        from fsm_handover.frames import quat_from_R
 
         cell = self._cell
-        js = cell.robot.read()
-        tac = cell.robot.tactile()
+        js = cell.robot("receiver").read()
+        tac = cell.robot("receiver").tactile()
         T = cell.truth.T_base_object()
         pose7 = np.concatenate([T[:3, 3], quat_from_R(T[:3, :3])])
         obs = np.concatenate([js.q_rad, js.dq_radps,
@@ -166,7 +167,7 @@ class HandoverReachEnv(gym.Env):
         a = np.clip(np.asarray(action, dtype=float), self.action_space.low, self.action_space.high)
         cell = self._cell
         for _ in range(self._substeps):
-            cell.robot.command_positions(a)
+            cell.robot("receiver").command_positions(a)
             cell.step()
         self._steps += 1
         obs, extra = self._obs()
