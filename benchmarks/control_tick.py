@@ -36,7 +36,10 @@ its ticks):
   control at 1 kHz (read, tick, command, step; no rendering): the fastest of several
   runs of 2 s of simulated time, each the run's simulated over its wall-clock time;
 - ``render_ms``: one wrist-camera frame (``capture``, TinyRenderer) at ``640x480`` and
-  ``320x240``, the fastest of several [ms].
+  ``320x240``, the fastest of several [ms];
+- ``stat``: for each figure above, which statistic it is and over how many repetitions
+  (e.g. ``"rtf_two_robots": "max of 15 runs of 2000 ticks"``); ``repetitions``: the
+  repetition counts themselves.
 """
 
 from __future__ import annotations
@@ -342,6 +345,32 @@ def main(argv: list[str] | None = None) -> int:
         result.update(bench_loop_parts(loop, n_ticks))
         result["rtf_two_robots"] = bench_rtf(loop, rtf_ticks, rtf_repeat)
         result["render_ms"] = bench_render(backend, render_repeat)
+        heavy = max(2, number // 20)
+        result["stat"] = {
+            "model_us": f"min over {repeat} repeats of the mean of {number} calls",
+            "observer_us": f"min over {repeat} repeats of the mean of {number} calls",
+            "admittance_us": f"min over {repeat} repeats of the mean of {number} calls",
+            "admittance_qp_us": f"min over {repeat} repeats of the mean of {number} calls",
+            "clik_us": f"min over {repeat} repeats of the mean of {number} calls "
+            f"({heavy} calls for solvers other than daqp and quadprog)",
+            "tick_per_robot_us": f"min over {replay_repeat} replays of the median over the "
+            f"mode's replayed ticks ({n_ticks} ticks per mode, the first 50 skipped)",
+            "tick_in_loop_us": f"median over the mode's ticks of one closed-loop run "
+            f"({n_ticks} ticks per mode, the first 50 skipped)",
+            "io_us": f"median over the {n_ticks} ticks of one closed-loop run",
+            "step_us": f"median over the {n_ticks} ticks of one closed-loop run",
+            "rtf_two_robots": f"max of {rtf_repeat} runs of {rtf_ticks} ticks",
+            "render_ms": f"min of {render_repeat} captures per resolution",
+        }
+        result["repetitions"] = {
+            "component_calls": number,
+            "component_repeats": repeat,
+            "ticks_per_mode": n_ticks,
+            "replays": replay_repeat,
+            "rtf_runs": rtf_repeat,
+            "rtf_ticks": rtf_ticks,
+            "render_captures": render_repeat,
+        }
         result["quick"] = quick
         result["python"] = platform.python_version()
         result["cpu_count"] = os.cpu_count()

@@ -259,7 +259,9 @@ class ClikQP:
         M_cur, J = self._model.kinematics_se3(q)
         err, v = self._frame.velocity(M_cur, T_ref, twist_ff_base, twist_ff_ee)
         obj, eq = self._frame.split(J, v, rigid)
-        P, c = self._total(obj.H, obj.c, q)
+        P = obj.H + self._H_reg
+        c_post = self._posture.gradient(q)
+        c = obj.c if c_post is None else obj.c + c_post
         lb, ub = self._limits.box(q)
         if eq is None:
             dq = self.solve(P, c, lb, ub)

@@ -162,7 +162,10 @@ class QPSolver:
             G = h = None
         cause: BaseException | None = None
         if self._direct:
-            x, detail = self._solve_daqp(H, c, lb, ub, A, b, G, h)
+            x, flag = self._solve_daqp(H, c, lb, ub, A, b, G, h)
+            if flag > 0:  # solved (daqp's solution is then finite)
+                return x
+            x, detail = None, f"daqp exit flag {flag}"
         else:
             with warnings.catch_warnings(record=True) as caught:
                 # dense H handed to a sparse solver is converted by qpsolvers (fine here), and
@@ -195,11 +198,10 @@ class QPSolver:
             ) from cause
         return x
 
-    def _solve_daqp(self, H, c, lb, ub, A, b, G, h) -> tuple[np.ndarray | None, str]:
-        if not H.flags.c_contiguous:
-            H = np.ascontiguousarray(H)
+    def _solve_daqp(self, H, c, lb, ub, A, b, G, h) -> tuple[np.ndarray, int]:
+        # daqp.solve on the problem (box rows first, then equalities, then inequalities)
         if A is None and G is None:
-            x, _, flag, _ = self._daqp_solve(H, c, self._A_none, ub, lb, self._sense_box)
+            M, bu, bl, sense = self._A_none, ub, lb, self._sense_box
         else:
             n = self._n
             m_e = 0 if A is None else A.shape[0]
@@ -223,8 +225,11 @@ class QPSolver:
                 bl[n : n + m_e] = b
             if m_i:
                 bu[n + m_e :] = h
-            M = A if G is None else (G if A is None else np.vstack((A, G)))
-            x, _, flag, _ = self._daqp_solve(H, c, np.ascontiguousarray(M), bu, bl, sense)
-        if flag > 0:
-            return x, ""
-        return None, f"daqp exit flag {flag}"
+            M = np.ascontiguousarray(A if G is None else (G if A is None else np.vstack((A, G))))
+        try:
+            x, _, flag, _ = self._daqp_solve(H, c, M, bu, bl, sense)
+        except ValueError:  # daqp takes C-contiguous, writeable float arrays only
+            x, _, flag, _ = self._daqp_solve(
+                *(np.array(a, dtype=float, order="C") for a in (H, c, M, bu, bl)), sense
+            )
+        return x, flag

@@ -141,6 +141,19 @@ def test_constant_box_is_copied_once_and_other_bounds_every_time():
                                    atol=1e-10)
 
 
+def test_daqp_takes_non_contiguous_and_read_only_arrays():
+    """A Fortran-ordered H and read-only bounds give the solution of their C copies."""
+    rng = np.random.default_rng(56)
+    H, c = random_qp(rng)
+    lb, ub = -0.1 * np.ones(7), 0.1 * np.ones(7)
+    for a in (lb, ub, c):
+        a.flags.writeable = False
+    qp = QPSolver(7)
+    x = qp.solve(np.asfortranarray(H), c, lb, ub)
+    np.testing.assert_array_equal(x, qp.solve(np.ascontiguousarray(H), c.copy(), lb.copy(),
+                                              ub.copy()))
+
+
 def test_unknown_solver_lists_the_available_ones():
     """An unknown solver name is a ConfigError naming the available ones."""
     with pytest.raises(ConfigError, match="daqp"):

@@ -1,4 +1,5 @@
-"""Smoke test of benchmarks/control_tick.py: a --quick run ends with the JSON it promises."""
+"""Smoke test of benchmarks/control_tick.py: a --quick run ends with the JSON it promises,
+each figure naming its statistic and repetition count."""
 
 from __future__ import annotations
 
@@ -44,3 +45,10 @@ def test_quick_benchmark_prints_every_key_as_its_last_line():
         assert all(_positive(table[mode]) for mode in ("rigid", "compliant", "giver"))
     assert set(result["render_ms"]) == {"640x480", "320x240"}
     assert all(_positive(v) for v in result["render_ms"].values())
+    figures = set(result) - {"stat", "repetitions", "quick", "python", "cpu_count"}
+    assert set(result["stat"]) == figures  # every figure names its statistic
+    assert all(isinstance(v, str) and v for v in result["stat"].values())
+    assert result["stat"]["rtf_two_robots"].startswith("max of 2 runs")
+    reps = result["repetitions"]
+    assert all(isinstance(v, int) and v > 0 for v in reps.values())
+    assert reps["replays"] == 1
