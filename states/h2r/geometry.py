@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from fsm_handover.perception.object_tracker import ObjectEstimate
 from fsm_handover.controllers.reach_qp import ReachGoal
+from fsm_handover.perception.object_tracker import ObjectEstimate
 
 SHOULDER_BASE_M = (0.0, 0.0, 0.1519)
 
