@@ -213,6 +213,7 @@ class ClikQP:
         self, H: np.ndarray, c: np.ndarray, q: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         # the frame task's objective plus the constant Hessians and the posture's gradient
+        # (task_cost and step alike)
         c_post = self._posture.gradient(q)
         return H + self._H_reg, (c if c_post is None else c + c_post)
 
@@ -259,9 +260,7 @@ class ClikQP:
         M_cur, J = self._model.kinematics_se3(q)
         err, v = self._frame.velocity(M_cur, T_ref, twist_ff_base, twist_ff_ee)
         obj, eq = self._frame.split(J, v, rigid)
-        P = obj.H + self._H_reg
-        c_post = self._posture.gradient(q)
-        c = obj.c if c_post is None else obj.c + c_post
+        P, c = self._total(obj.H, obj.c, q)
         lb, ub = self._limits.box(q)
         if eq is None:
             dq = self.solve(P, c, lb, ub)
