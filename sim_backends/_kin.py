@@ -1,9 +1,9 @@
 """Kinematic helpers on the pybullet model, for scene setup and tests (not for control).
 
 :func:`solve_ik` is a damped least-squares inverse kinematics on pybullet's own Jacobian,
-each iteration one QP of the controllers' IK core (a frame task, damping and the joint
-position limits over :meth:`QPSolver.solve`); it teleports the arm while iterating and
-restores nothing, so use it before stepping.
+each iteration one QP of the controllers' IK core (a frame task and damping over
+:meth:`QPSolver.solve`), the step clipped to the joint limits; it teleports the arm while
+iterating and restores nothing, so use it before stepping.
 """
 
 from __future__ import annotations
@@ -53,11 +53,12 @@ def solve_ik(
     """Arm configuration (7,) [rad] putting ``link``'s frame at ``T_world_goal``.
 
     Each iteration solves ``min ||J dq - e||^2 + damping ||dq||^2`` (``e`` the pose error in
-    world axes) within the joint position limits, then scales the step to at most 0.2 rad
-    per joint. Raises :class:`BackendError` if it does not converge within the joint limits.
+    world axes), scales the step to at most 0.2 rad per joint and clips the result to the
+    joint limits (the views of the calibration and evaluation scenes depend on this path).
+    Raises :class:`BackendError` if it does not converge within the joint limits.
     """
     # the controllers' IK core (imported here: the backends do not need the controllers)
-    from fsm_handover.controllers import DampingTask, FrameTask, JointLimits, QPSolver
+    from fsm_handover.controllers import DampingTask, FrameTask, QPSolver
 
     idx = robot.link_id(link)
     cid = robot._cid
@@ -68,9 +69,7 @@ def solve_ik(
     err = np.full(6, np.inf)
     qp = QPSolver(len(arm))
     H_damp = DampingTask(len(arm), damping).H
-    # the position limits on one iteration's step (no velocity limit: the step is scaled)
-    limits = JointLimits(robot.q_min_rad, robot.q_max_rad, np.full(len(arm), np.inf), 1.0,
-                         beyond="stop")
+    unbounded = np.full(len(arm), -np.inf), np.full(len(arm), np.inf)
     for _ in range(iters):
         robot.reset_joints(q)
         T = link_frame(robot, idx)
@@ -92,7 +91,7 @@ def solve_ik(
         R_wb = robot.T_world_base[:3, :3]  # pybullet's Jacobian is in the base frame
         J = np.vstack([R_wb @ np.array(jl)[:, :7], R_wb @ np.array(ja)[:, :7]])
         obj = FrameTask.objective(J, err)
-        dq = qp.solve(obj.H + H_damp, obj.c, *limits.box(q))
+        dq = qp.solve(obj.H + H_damp, obj.c, *unbounded)
         step = np.max(np.abs(dq))
         if step > 0.2:
             dq *= 0.2 / step

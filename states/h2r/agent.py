@@ -461,9 +461,16 @@ class ReceiverAgent:
 
     # ------------------------------------------------------------------ the 1 kHz tick
     def control_tick(self) -> None:
-        """Read the joints, advance the reference, command the torques, update estimates."""
+        """Read the joints, advance the reference, command the torques, update estimates.
+
+        The joint state is checked here, once, where it enters the receiver's stack (the
+        controller parts do not check again)."""
         js = self.robot.read()
-        q, dq = js.q_rad, js.dq_radps
+        q = np.asarray(js.q_rad, dtype=float)
+        dq = np.asarray(js.dq_radps, dtype=float)
+        if q.shape != self.q_home.shape or dq.shape != self.q_home.shape:
+            raise ConfigError(f"expected a JointState of {self.q_home.size} arm joints, got q "
+                              f"{q.shape}, dq {dq.shape}", key="joint_state")
         t = self.clock()
         self._tick += 1
         mode = self._mode
