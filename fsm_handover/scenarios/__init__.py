@@ -59,7 +59,6 @@ class ScenarioKind:
     # how long the loop keeps simulating after every machine has ended (the judge then sees
     # whether the object stays where it is) [s]
     settle_after_done_s: ClassVar[float] = 0.0
-    outcomes: ClassVar[tuple[str, ...]] = ()
 
     def normalize_overrides(self, overrides: list[str]) -> list[str]:
         """``--set`` / sweep values a kind spells differently (e.g. ``tilt_deg=random``)."""
@@ -110,8 +109,8 @@ def kind_of(sc: Any) -> ScenarioKind:
     return get_kind(sc.kind)
 
 
-def validate_scenario(data: Any, *, file: str | None = None) -> Any:
-    """Validate a parsed scenario mapping into its kind's schema (``kind`` required)."""
+def _kind_of_data(data: Any, file: str | None) -> ScenarioKind:
+    """The kind a parsed scenario mapping names (``kind`` required)."""
     if not isinstance(data, Mapping) or "kind" not in data:
         raise ConfigError(f"missing required key (expected one of {', '.join(kinds())})",
                           key="kind", file=file)
@@ -119,17 +118,18 @@ def validate_scenario(data: Any, *, file: str | None = None) -> Any:
     if not isinstance(name, str):
         raise ConfigError(f"expected one of {', '.join(kinds())}, found {name!r}", key="kind",
                           file=file)
-    kind = get_kind(name, file=file)
-    return validate(data, file=file, cls=kind.schema)
+    return get_kind(name, file=file)
+
+
+def validate_scenario(data: Any, *, file: str | None = None) -> Any:
+    """Validate a parsed scenario mapping into its kind's schema (``kind`` required)."""
+    return validate(data, file=file, cls=_kind_of_data(data, file).schema)
 
 
 def load_scenario(path: str | Path, overrides: Iterable[str] = ()) -> Any:
     """Read a scenario file, apply ``--set`` overrides, validate it into its kind's schema."""
     data = read_yaml(path)
-    if "kind" not in data:
-        raise ConfigError(f"missing required key (expected one of {', '.join(kinds())})",
-                          key="kind", file=str(path))
-    kind = get_kind(str(data["kind"]), file=str(path))
+    kind = _kind_of_data(data, str(path))
     data = apply_overrides(data, kind.normalize_overrides(list(overrides)), file=str(path))
     return validate_scenario(data, file=str(path))
 

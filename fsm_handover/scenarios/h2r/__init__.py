@@ -137,7 +137,6 @@ class HumanToRobot(ScenarioKind):
     name = "h2r"
     schema = HumanToRobotScenario
     settle_after_done_s = 0.0
-    outcomes = OUTCOMES
 
     def normalize_overrides(self, overrides: list[str]) -> list[str]:
         """``tilt_deg=random`` means ``tilt_mode=random`` (the tilt sweep's value); a number

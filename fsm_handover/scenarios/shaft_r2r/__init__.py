@@ -14,7 +14,7 @@ import numpy as np
 
 from fsm_handover import plugins
 from fsm_handover.scenarios import Episode, ScenarioKind
-from fsm_handover.scenarios.shaft_r2r.judge import OUTCOMES, HandoverMonitor, judge
+from fsm_handover.scenarios.shaft_r2r.judge import HandoverMonitor, judge
 from fsm_handover.scenarios.shaft_r2r.schema import ShaftScenario
 from fsm_handover.trace import Record, SignalRecord, TransitionRecord
 
@@ -82,7 +82,6 @@ class ShaftR2R(ScenarioKind):
     name = "shaft_r2r"
     schema = ShaftScenario
     settle_after_done_s = 0.5
-    outcomes = OUTCOMES
 
     def build(self, sc: ShaftScenario, seed: int) -> ShaftEpisode:
         from fsm_handover.scenarios.shaft_r2r.build import build_agents
