@@ -27,6 +27,50 @@ def current_pose(ctx: Any) -> np.ndarray:
     return st.T_base_ee.copy()
 
 
+SHOULDER_FRAME = "panda_link2"
+WRIST_FRAME = "panda_link6"
+REACH_MARGIN = 0.92
+"""Fraction of the arm's longest shoulder-to-wrist distance that a straight move may reach:
+that distance is the elbow singularity, where joint rates grow without bound."""
+
+
+def shoulder_wrist_max_m(model: Any, n: int = 181) -> float:
+    """The longest shoulder-to-wrist distance [m] of ``model`` over its elbow joint's range
+    (the distance depends on the elbow angle alone: the other joints move both points
+    rigidly or turn about the line between them)."""
+    q = 0.5 * (model.q_min_rad + model.q_max_rad)
+    elbow = model.joint_names.index("panda_joint4")
+    best = 0.0
+    for a in np.linspace(model.q_min_rad[elbow], model.q_max_rad[elbow], n):
+        q[elbow] = a
+        d = model.fk_frame(q, WRIST_FRAME)[:3, 3] - model.fk_frame(q, SHOULDER_FRAME)[:3, 3]
+        best = max(best, float(np.linalg.norm(d)))
+    return best
+
+
+def reachable_travel_m(model: Any, q_rad: np.ndarray, direction: np.ndarray,
+                       distance_m: float, margin: float = REACH_MARGIN) -> float:
+    """How far [m] (at most ``distance_m``) the hand can translate along the unit vector
+    ``direction`` (base axes) at its current orientation, from configuration ``q_rad``,
+    before the wrist leaves ``margin`` x the arm's longest shoulder-to-wrist distance.
+
+    The wrist moves rigidly with the hand, so the bound is where the ray from the wrist
+    meets that sphere around the shoulder; 0 if the wrist is already outside it. A model
+    without the Panda's shoulder and wrist frames gets ``distance_m`` unchanged."""
+    if not {SHOULDER_FRAME, WRIST_FRAME} <= set(model.frame_names):
+        return float(distance_m)
+    w = (model.fk_frame(q_rad, WRIST_FRAME)[:3, 3]
+         - model.fk_frame(q_rad, SHOULDER_FRAME)[:3, 3])
+    u = np.asarray(direction, dtype=float)
+    u = u / np.linalg.norm(u)
+    r = margin * shoulder_wrist_max_m(model)
+    b = float(w @ u)
+    disc = b * b - float(w @ w) + r * r
+    if disc < 0.0 or float(w @ w) > r * r:
+        return 0.0
+    return float(min(distance_m, max(0.0, -b + np.sqrt(disc))))
+
+
 def translated(T: np.ndarray, d_base_m: np.ndarray) -> np.ndarray:
     """``T`` moved by ``d_base_m`` [m] (base axes)."""
     out = T.copy()

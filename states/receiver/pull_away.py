@@ -1,5 +1,11 @@
 """PullAway: move back along the shaft axis, compliant (S_r = I6), until the load is ours.
 
+The pull travels ``handover.pull_distance_m``, shortened where the arm would come within
+:data:`~fsm_handover.states.motion.REACH_MARGIN` of its elbow singularity (an exchange pose far
+from the base): there the joint rates that a straight line needs grow without bound, and under
+joint friction and a lagging reference the arm would hit its velocity reflex
+(``pull.shortened`` records the travel).
+
 While the giver still holds, the pull stretches both admittances and the estimated force
 along z_e grows with the travel; once the giver has let go it no longer depends on the
 motion and settles at the shaft's weight. ``holding`` when, after a pull was felt
@@ -15,7 +21,7 @@ from typing import Any
 
 from fsm_handover.controllers import MotionGoal
 from fsm_handover.machine import State
-from fsm_handover.states.motion import current_pose
+from fsm_handover.states.motion import current_pose, reachable_travel_m
 
 S_R = (1.0,) * 6
 LOST_WIDTH_M = 0.006
@@ -37,7 +43,11 @@ class PullAway(State):
 
     def on_enter(self, ctx: Any) -> None:
         T = current_pose(ctx)
-        T[:3, 3] -= T[:3, 2] * ctx.cfg.handover.pull_distance_m
+        want = ctx.cfg.handover.pull_distance_m
+        travel = reachable_travel_m(ctx.control.model, ctx.robot.read().q_rad, -T[:3, 2], want)
+        if travel < want:
+            ctx.note("pull.shortened", f"{travel:.3f} m of {want:.3f} m (arm reach)")
+        T[:3, 3] -= T[:3, 2] * travel
         ctx.control.set_goal(MotionGoal(T, S=S_R, mode="compliant", label="pull",
                                         v_max_mps=ctx.cfg.handover.pull_speed_mps))
         self._pulled = False

@@ -32,7 +32,9 @@ SC = validate_scenario({"kind": "shaft_r2r",
 
 
 class FakeModel:
-    """Kinematics double: identity pose, payload calls recorded."""
+    """Kinematics double: identity pose, payload calls recorded, no named frames."""
+
+    frame_names: list[str] = []
 
     def __init__(self) -> None:
         self.payload: list[Any] = []
