@@ -30,6 +30,9 @@ perception:
 controllers:
   reach: qp             # qp | policy (policy_path: a stable-baselines3 PPO zip)
   margin_m: 0.03
+  # the UR3 reads joint torque from motor currents: take its stated friction of the commanded
+  # motion off them (false under reality.profile=ideal, which has no friction to take off)
+  friction_compensation: true
 # The world is not the robots' model: joint friction, link and payload mass errors, noisy and
 # biased torque sensors, encoders, a tick of latency, camera intrinsics and hand-eye errors
 # (`fsm-handover schema --kind h2r` lists each `reality.*` quantity; `ideal` = none of it).

@@ -323,3 +323,15 @@ def ur3_friction(dq: np.ndarray, factor: np.ndarray) -> np.ndarray:
 
 
 FRICTION_MODELS = {"panda": panda_friction, "ur3": ur3_friction}
+
+
+def nominal_friction(arm: str):
+    """The published (or stated) friction model of ``arm`` at its nominal magnitude, as a
+    controller that compensates friction knows it: ``dq [rad/s] -> tau [Nm]``. A simulated
+    arm under ``lab`` differs from it by its seeded per-joint factor, unknown to the robot."""
+    model = FRICTION_MODELS[arm]
+
+    def friction(dq: np.ndarray) -> np.ndarray:
+        return model(np.asarray(dq, dtype=float), 1.0)
+
+    return friction

@@ -44,6 +44,8 @@ BENCHMARK = REPO / "benchmarks" / "control_tick.py"
 # the papers' protocols run in the ideal world (the simulator is the model: the upper bound
 # the papers' figures compare with); the `_lab` headlines run the same under `reality: lab`
 IDEAL = ("reality.profile=ideal",)
+# the ideal world has no joint friction: the UR3 receiver has none to take off its torques
+H2R_IDEAL = (*IDEAL, "controllers.friction_compensation=false")
 LAB = ("reality.profile=lab",)
 ROUGH_BOX = ("scene.box_pose_error_m=0.03", "scene.box_yaw_error_deg=15")
 TILTS = "tilt_deg=0,30,60,90,random"
@@ -135,7 +137,8 @@ HEADLINES = (
              IDEAL + ROUGH_BOX),
     Headline("shaft_cse", "shaft_handover_cse.yaml", SHAFT_TARGETS, 5, 50, 2024, 7,
              IDEAL + ROUGH_BOX),
-    Headline("h2r_tilt", "human_to_robot.yaml", H2R_TARGETS, 5, 100, 0, 0, IDEAL, sweep=TILTS),
+    Headline("h2r_tilt", "human_to_robot.yaml", H2R_TARGETS, 5, 100, 0, 0, H2R_IDEAL,
+             sweep=TILTS),
     Headline("shaft_csi_lab", "shaft_handover_csi.yaml", LAB_SHAFT_TARGETS, 2, 100, 2025, 8,
              LAB + ROUGH_BOX),
     Headline("shaft_cse_lab", "shaft_handover_cse.yaml", LAB_SHAFT_TARGETS, 2, 100, 2025, 8,

@@ -8,6 +8,20 @@ go when the upward support it provides falls below ``release_fraction`` of the o
 weight for ``release_hold_s`` (the robot has taken the load), or when the pull on its grip
 exceeds ``release_pull_N``; then it withdraws. Nothing tells it that the robot has grasped.
 
+Its ``behaviour`` (seeded, sweepable) changes what it does once it presents:
+
+- ``steady``: holds the object still (with its tremor) until it lets go as above;
+- ``drift``: its hand keeps drifting at ``drift_speed_mps`` in a seeded horizontal direction
+  (up to ``drift_max_m``) while the robot reaches;
+- ``late_release``: lets go ``late_release_s`` after the moment a steady person would (a
+  pull above ``release_pull_N`` still opens its hand at once);
+- ``early_release``: lets go as soon as it feels the robot touch the object (its grip force
+  departs from the object's weight by ``touch_N``), before the robot holds it;
+- ``withdraw``: ``withdraw_after_s`` (seeded in its range) after presenting it pulls the
+  object back by ``pull_back_m`` and keeps it there;
+- ``represent``: withdraws the same way, waits ``represent_pause_s``, presents it again
+  (``represent_shift_m`` away from the first pose, seeded) and then holds it steadily.
+
 The cell builds it, calls :meth:`SimulatedHuman.spawn` once the object exists and
 :meth:`SimulatedHuman.update` before every physics step; metrics read its :class:`Human`
 interface (``phase``, ``holding``, ``release_reason``, ``phase_log``, ``support_N``).
@@ -29,7 +43,8 @@ from fsm_handover.frames import quat_from_R
 from fsm_handover.sim_backends.errors import BackendError
 from fsm_handover.sim_backends.h2r_assets import ObjectSpec
 
-HUMAN_PHASES = ("waiting", "approach", "present", "withdraw", "gone")
+HUMAN_PHASES = ("waiting", "approach", "present", "pull_back", "away", "withdraw", "gone")
+BEHAVIOURS = ("steady", "drift", "late_release", "early_release", "withdraw", "represent")
 DRIVE_MAX_FORCE_N = 400.0
 
 
@@ -45,7 +60,9 @@ class HumanConfig:
     it gives falls below this fraction of the object's weight ...; ``release_hold_s``: ... for
     this long [s]; ``release_pull_N``: or when the force on its grip exceeds this [N];
     ``withdraw_m`` / ``withdraw_s``: how far and how fast it then pulls its hand back;
-    ``force_filter_s``: time constant of its force sense [s].
+    ``force_filter_s``: time constant of its force sense [s]. ``behaviour`` and its
+    parameters: see the module docstring (``withdraw_after_s`` is a range [s] drawn per
+    episode).
     """
 
     start_delay_s: float = 0.2
@@ -60,6 +77,19 @@ class HumanConfig:
     withdraw_m: float = 0.18
     withdraw_s: float = 0.8
     force_filter_s: float = 0.02
+    behaviour: str = "steady"
+    drift_speed_mps: float = 0.01
+    drift_max_m: float = 0.06
+    late_release_s: float = 1.0
+    touch_N: float = 1.0
+    withdraw_after_s: tuple[float, float] = (1.5, 2.5)
+    pull_back_m: float = 0.25
+    represent_pause_s: float = 1.5
+    represent_shift_m: float = 0.03
+
+    def __post_init__(self) -> None:
+        if self.behaviour not in BEHAVIOURS:
+            raise ValueError(f"unknown human behaviour {self.behaviour!r}: one of {BEHAVIOURS}")
 
 
 @runtime_checkable
@@ -115,6 +145,17 @@ class SimulatedHuman:
         lo, hi = cfg.tremor_freq_hz
         self._freq = rng.uniform(lo, hi, size=(2, 3))
         self._phase = rng.uniform(0.0, 2 * math.pi, size=(2, 3))
+        # the behaviour's draws (always drawn, so that every behaviour sees the same tremor)
+        a = rng.uniform(0.0, 2 * math.pi)
+        self._drift_dir = np.array([math.cos(a), math.sin(a), 0.0])
+        self._withdraw_after = float(rng.uniform(*cfg.withdraw_after_s))
+        b = rng.uniform(0.0, 2 * math.pi)
+        self._shift = cfg.represent_shift_m * np.array([math.cos(b), math.sin(b), 0.0])
+        self._t_present: float | None = None
+        self._t_move: float | None = None  # start of the current pull-back / re-approach
+        self._T_from = self.T_world_present.copy()
+        self._presented = 0
+        self._late_since: float | None = None
         self._state = "waiting"
         self.t_released_s: float | None = None
         self.release_reason: str | None = None
@@ -146,8 +187,23 @@ class SimulatedHuman:
         c = self.cfg
         if self._state == "waiting" and t >= c.start_delay_s:
             self._set_phase(t, "approach", "start")
-        if self._state == "approach" and t >= c.start_delay_s + c.approach_s:
+        if self._state == "approach" and self._approach_done(t):
             self._set_phase(t, "present", "arrived")
+            self._t_present = t
+            self._presented += 1
+        if (self._state == "present" and c.behaviour in ("withdraw", "represent")
+                and self._presented == 1 and t - self._t_present >= self._withdraw_after):
+            self._T_from = self.desired_pose(t)
+            self._t_move = t
+            self._set_phase(t, "pull_back", "withdraws")
+        if self._state == "pull_back" and t - self._t_move >= c.withdraw_s:
+            self._set_phase(t, "away", "withdrawn")
+        if (self._state == "away" and c.behaviour == "represent"
+                and t - self._t_move - c.withdraw_s >= c.represent_pause_s):
+            self._T_from = self.desired_pose(t)
+            self._t_move = t
+            self.T_world_present[:3, 3] += self._shift
+            self._set_phase(t, "approach", "presents again")
         # force sense: the force the grip constraint applies (filtered)
         if self._grip_cid is not None:
             f = np.array(p.getConstraintState(self._grip_cid, physicsClientId=self._cid)[:3])
@@ -158,15 +214,21 @@ class SimulatedHuman:
             if self._state == "present":
                 # pulled away from the human: its grip must hold the object back (+back)
                 pull = float(self._grip_sign * self._f_filt @ self._back)
-                if self.support_N < c.release_fraction * self._weight_N:
+                felt = self._grip_sign * self._f_filt - np.array([0.0, 0.0, self._weight_N])
+                if (c.behaviour == "early_release" and t - self._t_present > 0.3
+                        and float(np.linalg.norm(felt)) > c.touch_N):
+                    self._release(t, "early")
+                elif self.support_N < c.release_fraction * self._weight_N:
                     if self._below_since is None:
                         self._below_since = t
                     if t - self._below_since >= c.release_hold_s:
-                        self._release(t, "load_taken")
+                        self._let_go(t, "load_taken")
                 else:
                     self._below_since = None
                 if self._state == "present" and pull > c.release_pull_N:
-                    self._release(t, "pulled")
+                    self._release(t, "pulled")  # a hard pull opens even a late hand
+            if self._late_since is not None and t - self._late_since >= c.late_release_s:
+                self._release(t, "late")
         if self._state == "withdraw" and t - (self.t_released_s or t) >= c.withdraw_s:
             self._set_phase(t, "gone", "withdrawn")
         T = self.desired_pose(t)
@@ -182,15 +244,37 @@ class SimulatedHuman:
         """Pose of the hand (= held-object frame) the human drives to at time ``t`` [s]."""
         c = self.cfg
         T = self.T_world_present.copy()
-        if self._state in ("waiting", "approach"):
+        if self._state == "waiting" or (self._state == "approach" and self._t_move is None):
             s = _clamped_min_jerk((t - c.start_delay_s) / c.approach_s)
             T[:3, 3] = (1 - s) * self.T_world_start[:3, 3] + s * self.T_world_present[:3, 3]
+        elif self._state == "approach":  # presenting again, from where it withdrew to
+            s = _clamped_min_jerk((t - self._t_move) / c.approach_s)
+            T[:3, 3] = (1 - s) * self._T_from[:3, 3] + s * self.T_world_present[:3, 3]
+            return T
+        elif self._state == "present":
+            T[:3, 3] += self._drift(t)
+        elif self._state in ("pull_back", "away"):
+            s = _clamped_min_jerk((t - self._t_move) / c.withdraw_s)
+            T[:3, 3] = self._T_from[:3, 3] + s * c.pull_back_m * self._back
+            return T
         elif self._state in ("withdraw", "gone"):
             t0 = self.t_released_s if self.t_released_s is not None else t
             s = _clamped_min_jerk((t - t0) / c.withdraw_s)
-            T[:3, 3] = self.T_world_present[:3, 3] + s * c.withdraw_m * self._away
+            T[:3, 3] = self._T_from[:3, 3] + s * c.withdraw_m * self._away
+            return T
         T[:3, 3] += self._tremor(t)
         return T
+
+    def _approach_done(self, t: float) -> bool:
+        t0 = self.cfg.start_delay_s if self._t_move is None else self._t_move
+        return t >= t0 + self.cfg.approach_s
+
+    def _drift(self, t: float) -> np.ndarray:
+        """The drifting hand's offset from the presentation pose [m] (zero unless drifting)."""
+        if self.cfg.behaviour != "drift" or self._t_present is None:
+            return np.zeros(3)
+        d = min(self.cfg.drift_speed_mps * (t - self._t_present), self.cfg.drift_max_m)
+        return d * self._drift_dir
 
     def spawn(self, hand_urdf: Path | str, object_uid: int,
               no_collision_with: Iterable[int] = ()) -> int:
@@ -256,7 +340,16 @@ class SimulatedHuman:
         self.phase_log.append((t, phase, why))
         self._state = phase
 
+    def _let_go(self, t: float, why: str) -> None:
+        """Its release condition holds: let go now, or ``late_release_s`` later."""
+        if self.cfg.behaviour == "late_release":
+            if self._late_since is None:
+                self._late_since = t
+            return
+        self._release(t, why)
+
     def _release(self, t: float, why: str) -> None:
+        self._T_from = self.desired_pose(t)  # withdraws from where the hand is
         if self._grip_cid is not None:
             p.removeConstraint(self._grip_cid, physicsClientId=self._cid)
             self._grip_cid = None

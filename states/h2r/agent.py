@@ -143,6 +143,9 @@ class ReceiverIO(Protocol):
 
     def zero_load(self) -> None: ...
 
+    # expect the load of this class from now on (None: the latest estimate's)
+    def commit_class(self, name: str | None) -> None: ...
+
     def retract(self, duration_s: float) -> None: ...
 
     # a min-jerk joint motion to q_goal_rad (6,) [rad] in duration_s [s] (PolicyReach)
@@ -195,6 +198,12 @@ class ReceiverAgent:
         dt_s: control period [s]; ik_every: QP every this many control ticks.
         q_home_rad: home (and retract) configuration (6,).
         reach_qp_kwargs: extra :class:`ReachQP` arguments.
+        friction_model: the arm's identified joint friction, ``dq [rad/s] (6,) -> tau [Nm]
+            (6,)``, or ``None``. The UR3 estimates its joint torques from motor currents, so
+            the observer would read the friction of every motion as a load on the hand; with
+            a model, the friction of the commanded joint velocity (the reference, not the
+            noisy measured one: at rest nothing is subtracted) is taken off the measured
+            torques before the observer.
     """
 
     def __init__(
@@ -214,8 +223,10 @@ class ReceiverAgent:
         hand_force_limit_Nm: float | None = None,
         reach_tol_m: float = 0.004,
         reach_tol_rad: float = 0.05,
+        friction_model: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> None:
         self.robot = robot
+        self.friction_model = friction_model
         self.clock = clock if clock is not None else _clock_of(robot)
         self.dt_s = float(dt_s)
         self.ik_every = int(ik_every)
@@ -263,6 +274,7 @@ class ReceiverAgent:
         self._joint: tuple[np.ndarray, np.ndarray, float, float] | None = None
         self._perceive = False
         self._latest: ObjectEstimate | None = None
+        self._class: str | None = None
         self._last_seen: float | None = None
         self._last_frame_t: float | None = None
         self._closing = False
@@ -291,10 +303,16 @@ class ReceiverAgent:
 
     @property
     def class_mass_kg(self) -> float:
-        """Expected mass [kg] of the tracked class (0 before a detection)."""
-        if self._latest is None:
-            return 0.0
-        return self.tracker.classes[self._latest.class_name].mass_kg
+        """Expected mass [kg] of the class the reach was planned for (:meth:`commit_class`),
+        else of the latest estimate's class (0 before a detection)."""
+        name = self._class if self._class is not None else (
+            None if self._latest is None else self._latest.class_name)
+        return 0.0 if name is None else self.tracker.classes[name].mass_kg
+
+    def commit_class(self, name: str | None) -> None:
+        """Expect the load of class ``name`` from now on, whatever later frames say (a frame
+        with the arm in front of the object may be misread); ``None``: follow the latest."""
+        self._class = name
 
     def perceive(self) -> None:
         """Process a new camera frame if perception is on and one is due."""
@@ -511,7 +529,10 @@ class ReceiverAgent:
         terms = self.model.terms(q, dq)
         cmd = self._imp.step(q, dq, self.q_ref, terms, self._dq_ref)
         self.robot.command_torque(cmd.tau_Nm)
-        obs = self.observer.update(q, dq, js.tau_Nm, terms)
+        tau = js.tau_Nm
+        if self.friction_model is not None:
+            tau = tau - self.friction_model(self._dq_ref)
+        obs = self.observer.update(q, dq, tau, terms)
         self._wrench = w = obs.wrench_base_raw
         f = w[:3]
         a = min(1.0, self.dt_s / 0.03)

@@ -9,14 +9,18 @@ from fsm_handover.states.h2r._base import H2RState
 class Grasp(H2RState):
     """Outcomes: ``grasped`` (the palm and at least ``min_fingers`` fingers touching, with the
     hand settled or such a grip kept for ``grip_hold_s``; ``t_grasped_s`` on the blackboard),
-    ``miss`` (settled without it), ``wrong_contact`` (an arm link touches), ``timeout``."""
+    ``retry`` (settled without it, the first ``retries`` times in an episode: the object was
+    not where the reach went, e.g. a person who took it back; the machine backs off and tracks
+    again), ``miss`` (settled without it after that), ``wrong_contact`` (an arm link touches),
+    ``timeout``."""
 
-    outcomes = ("grasped", "miss", "wrong_contact")
+    outcomes = ("grasped", "retry", "miss", "wrong_contact")
     failures = ("miss", "wrong_contact")
 
     def __init__(self, name: str = "grasp", *, min_fingers: int = 2, min_close_s: float = 0.25,
-                 grip_hold_s: float = 0.2, timeout_s: float = 2.0) -> None:
+                 grip_hold_s: float = 0.2, retries: int = 1, timeout_s: float = 2.0) -> None:
         super().__init__(name, timeout_s=timeout_s)
+        self.retries = int(retries)
         self.grip_hold_s = float(grip_hold_s)
         self._grip_since: float | None = None
         self.min_fingers = int(min_fingers)
@@ -46,4 +50,8 @@ class Grasp(H2RState):
         if gripping:
             ctx.blackboard["t_grasped_s"] = ctx.t_s
             return "grasped"
+        done = ctx.blackboard.get("grasp_retries", 0)
+        if done < self.retries:
+            ctx.blackboard["grasp_retries"] = done + 1
+            return "retry"
         return "miss"

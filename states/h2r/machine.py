@@ -1,8 +1,10 @@
 """The human-to-robot receiver machine, as data.
 
-DetectObject -> Track -> Reach -> Grasp -> TakeLoad -> Retract -> done. Failures before the
-object is held lead to SafeRetreat (open, back away), later ones to SafeHold (keep the
-grip); both end in the final state ``failed``.
+DetectObject -> Track -> Reach -> Grasp -> TakeLoad -> Retract -> done. An object that moves
+during the reach (Reach ``moved``) is tracked again; a grasp that closes on nothing the first
+time (Grasp ``retry``) backs off (BackOff) and tracks again. Failures before the object is
+held lead to SafeRetreat (open, back away), later ones to SafeHold (keep the grip); both end
+in the final state ``failed``.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from fsm_handover.states.h2r.detect_object import DetectObject
 from fsm_handover.states.h2r.grasp import Grasp
 from fsm_handover.states.h2r.reach import Reach
 from fsm_handover.states.h2r.retract import Retract
-from fsm_handover.states.h2r.safe_stop import SafeHold, SafeRetreat
+from fsm_handover.states.h2r.safe_stop import BackOff, SafeHold, SafeRetreat
 from fsm_handover.states.h2r.take_load import TakeLoad
 from fsm_handover.states.h2r.track import Track
 
@@ -26,10 +28,14 @@ TRANSITIONS: dict[tuple[str, str], str] = {
     ("track", "lost_track"): "safe_retreat",
     ("track", "timeout"): "safe_retreat",
     ("reach", "reached"): "grasp",
+    ("reach", "moved"): "track",
     ("reach", "unreachable"): "safe_retreat",
     ("reach", "wrong_contact"): "safe_retreat",
     ("reach", "timeout"): "safe_retreat",
     ("grasp", "grasped"): "take_load",
+    ("grasp", "retry"): "back_off",
+    ("back_off", "done"): "track",
+    ("back_off", "timeout"): "safe_retreat",
     ("grasp", "miss"): "safe_retreat",
     ("grasp", "wrong_contact"): "safe_retreat",
     ("grasp", "timeout"): "safe_retreat",
@@ -58,6 +64,7 @@ def build_receiver_machine(params: Mapping[str, Mapping[str, Any]] | None = None
         Grasp(**p.get("grasp", {})),
         TakeLoad(**p.get("take_load", {})),
         Retract(**p.get("retract", {})),
+        BackOff(**p.get("back_off", {})),
         SafeRetreat(**p.get("safe_retreat", {})),
         SafeHold(**p.get("safe_hold", {})),
     ]

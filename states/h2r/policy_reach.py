@@ -125,6 +125,8 @@ class PolicyReach(H2RState):
         io = ctx.robot
         self._est = ctx.blackboard.get("estimate") or io.latest
         io.perception_on(False)
+        if self._est is not None:
+            io.commit_class(self._est.class_name)
         io.zero_load()
         self._next_s = ctx.t_s
         self._best_m, self._best_t_s = float("inf"), ctx.t_s

@@ -5,7 +5,13 @@ off the object while it turns), to the pre-grasp point ``pre_m`` back (``pre``),
 straight line along the palm normal at ``approach_speed_mps`` until the palm touches
 (``approach``).
 
-The goal is frozen from the estimate that ended Track (the human holds still); by default
+The goal is frozen from the estimate that ended Track (the human holds still), and the
+camera keeps watching through the entry and pre-grasp legs: when ``moved_frames`` estimates
+in a row put the grasp point more than ``moved_m`` from where the goal was planned (the
+person withdraws the object or presents it elsewhere), Reach ends ``moved`` and the machine
+tracks again (the last leg, with the hand in front of the object, is not watched). The arm
+entering the image shifts a partly hidden object's estimate by several centimetres, so the
+bound is 12 cm: a slow drift is not a move. By default
 (``approach="front"``) the palm faces the object from the robot's side, with the hand's roll
 about the axis chosen by :func:`~.geometry.front_approach`, and the grasp point is moved
 ``shift_m`` along the axis away from the human's hand. A trained policy can replace the QP:
@@ -32,7 +38,8 @@ from fsm_handover.states.h2r.geometry import grasp_goals, pre_grasp_point, reach
 
 class Reach(H2RState):
     """Outcomes: ``reached`` (at the goal, or grip pad touching near it, or the last leg
-    stalled within ``preview_tol_m`` of it, aligned), ``unreachable``
+    stalled within ``preview_tol_m`` of it, aligned), ``moved`` (the object moved more than
+    ``moved_m`` [m] from the planned grasp point; ``None``: not watched), ``unreachable``
     (outside the workspace, QP failure, or no progress), ``wrong_contact`` (an arm link or a
     hand part other than the palm touched something), ``timeout``.
 
@@ -55,7 +62,7 @@ class Reach(H2RState):
     (``None``: no such pass), and if still none does, the one that got farthest is taken.
     """
 
-    outcomes = ("reached", "unreachable", "wrong_contact")
+    outcomes = ("reached", "moved", "unreachable", "wrong_contact")
     failures = ("unreachable", "wrong_contact")
 
     def __init__(self, name: str = "reach", *, pre_m: float = 0.05, entry_back_m: float = 0.06,
@@ -67,8 +74,13 @@ class Reach(H2RState):
                  entry_tol_m: float = 0.03, pre_tol_m: float = 0.012,
                  entry_fingers: float = 0.0, shift_m: float = 0.03,
                  candidates: int = 6, relaxed_obj_margin_m: float | None = 0.0,
-                 preview_tol_m: float = 0.010, finger_shift_m: float = 0.01) -> None:
+                 preview_tol_m: float = 0.010, finger_shift_m: float = 0.01,
+                 moved_m: float | None = 0.12, moved_frames: int = 3) -> None:
         super().__init__(name, timeout_s=timeout_s)
+        self.moved_m, self.moved_frames = moved_m, int(moved_frames)
+        self._est0 = None
+        self._away = 0
+        self._seen_t: float | None = None
         self.pre_m, self.approach_speed_mps, self.press_m = pre_m, approach_speed_mps, press_m
         self.entry_back_m = entry_back_m
         self.approach = approach
@@ -89,7 +101,8 @@ class Reach(H2RState):
 
     def on_enter(self, ctx: AgentContext) -> None:
         est = ctx.blackboard.get("estimate") or ctx.robot.latest
-        ctx.robot.perception_on(False)
+        ctx.robot.perception_on(self.moved_m is not None)
+        self._est0, self._away, self._seen_t = est, 0, None
         self._goal = None
         self._phase = "entry"
         self._best, self._best_t = float("inf"), ctx.t_s
@@ -99,6 +112,7 @@ class Reach(H2RState):
         if not passes:
             return
         self._goal = self._choose(ctx, passes)
+        ctx.robot.commit_class(est.class_name)
         ctx.robot.zero_load()
         ctx.robot.reach(self._goal, self._entry_point(self._goal))
         ctx.blackboard["goal"] = self._goal
@@ -144,6 +158,24 @@ class Reach(H2RState):
         ctx.blackboard["reach_candidates_tried"] = tried
         return best
 
+    def _moved(self, ctx: AgentContext) -> bool:
+        """``moved_frames`` new estimates in a row put the grasp point ``moved_m`` from the
+        planned one."""
+        est, est0 = ctx.robot.latest, self._est0
+        if (self.moved_m is None or self._phase == "approach" or est is None or est0 is None
+                or est.t_s <= est0.t_s or est.class_name != est0.class_name):
+            return False
+        if self._seen_t == est.t_s:
+            return self._away >= self.moved_frames
+        self._seen_t = est.t_s
+        d = float(np.linalg.norm(est.p_base_grasp_m - est0.p_base_grasp_m))
+        self._away = self._away + 1 if d > self.moved_m else 0
+        if self._away >= self.moved_frames:
+            ctx.blackboard["reach_fault"] = f"object moved {d:.3f} m from the planned grasp"
+            ctx.note("reach.moved", f"{d:.3f} m")
+            return True
+        return False
+
     def _entry_point(self, g):
         fingers = np.cross(g.n_base_approach, g.u_base_axis)
         c = self.entry_fingers
@@ -160,6 +192,8 @@ class Reach(H2RState):
             ctx.blackboard["wrong_links"] = tac.links
             ctx.blackboard["wrong_phase"] = self._phase
             return "wrong_contact"
+        if self._moved(ctx):
+            return "moved"
         st = io.reach_status()
         if st.failed:
             return "unreachable"
@@ -182,6 +216,7 @@ class Reach(H2RState):
             if st.pos_err_m < self.pre_tol_m and aligned:
                 self._phase = "approach"
                 self._best, self._best_t = float("inf"), ctx.t_s
+                io.perception_on(False)  # the hand is in front of the object now
                 io.reach(self._goal, speed_mps=self.approach_speed_mps)
             return None
         if st.done or ((tac.grip or tac.palm) and st.pos_err_m < self.touch_tol_m):

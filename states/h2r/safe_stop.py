@@ -1,5 +1,6 @@
 """The safe states: SafeRetreat (nothing held: open the hand, back away) and SafeHold
-(something may be held: keep the grip and the pose, never a silent release)."""
+(something may be held: keep the grip and the pose, never a silent release); BackOff is
+SafeRetreat's motion before a second try, with the camera on."""
 
 from __future__ import annotations
 
@@ -30,6 +31,19 @@ class SafeRetreat(H2RState):
 
     def step(self, ctx: AgentContext) -> str | None:
         return "done" if ctx.robot.reach_status().done else None
+
+
+class BackOff(SafeRetreat):
+    """Open the hand and back away as :class:`SafeRetreat`, watching the object meanwhile
+    (the machine tracks it again next). Outcome ``done`` (or ``timeout``)."""
+
+    def __init__(self, name: str = "back_off", **kwargs) -> None:
+        super().__init__(name, **kwargs)
+
+    def on_enter(self, ctx: AgentContext) -> None:
+        super().on_enter(ctx)
+        ctx.blackboard.pop("estimate", None)
+        ctx.robot.perception_on(True)
 
 
 class SafeHold(H2RState):

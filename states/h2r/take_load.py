@@ -8,8 +8,10 @@ from fsm_handover.states.h2r._base import H2RState
 
 
 class TakeLoad(H2RState):
-    """Outcomes: ``released`` (the load felt stays above ``load_fraction`` of the class's
-    expected weight for ``hold_s`` after the lift), ``dropped`` (no finger touches any more),
+    """Outcomes: ``released`` (the load felt stays between ``load_fraction`` and
+    ``max_load_fraction`` of the class's expected weight for ``hold_s`` after the lift: far
+    more than the weight means the lift presses against a hand that still holds the object,
+    and carrying it off would be a tug-of-war), ``dropped`` (no finger touches any more),
     ``timeout`` (the human keeps holding: the caller holds safely)."""
 
     outcomes = ("released", "dropped")
@@ -17,8 +19,10 @@ class TakeLoad(H2RState):
 
     def __init__(self, name: str = "take_load", *, lift_m: float = 0.04,
                  speed_mps: float = 0.06, load_fraction: float = 0.7, hold_s: float = 0.15,
-                 gravity_mps2: float = 9.81, timeout_s: float = 5.0) -> None:
+                 max_load_fraction: float = 2.0, gravity_mps2: float = 9.81,
+                 timeout_s: float = 5.0) -> None:
         super().__init__(name, timeout_s=timeout_s)
+        self.max_load_fraction = float(max_load_fraction)
         self.lift_m, self.speed_mps = lift_m, speed_mps
         self.load_fraction, self.hold_s = load_fraction, hold_s
         self.gravity = gravity_mps2
@@ -35,11 +39,13 @@ class TakeLoad(H2RState):
         if tac.fingers == 0 and not tac.palm:
             return "dropped"
         weight = io.class_mass_kg * self.gravity
-        if io.reach_status().done and io.load_N() >= self.load_fraction * weight:
+        load = io.load_N()
+        if (io.reach_status().done
+                and self.load_fraction * weight <= load <= self.max_load_fraction * weight):
             if self._since is None:
                 self._since = ctx.t_s
             if ctx.t_s - self._since >= self.hold_s:
-                ctx.blackboard["load_N"] = io.load_N()
+                ctx.blackboard["load_N"] = load
                 return "released"
         else:
             self._since = None

@@ -70,14 +70,27 @@ def test_episode_timeout_is_an_outcome():
 def test_load_felt_at_release_is_the_objects_weight():
     """In the ideal world, the load the receiver's observer feels when it decides the human
     has let go matches the simulator's object weight within 10 % (a lying bottle, held off its
-    grip point). (Under `lab` the UR3's current-based torques carry its joint friction and
-    the link mass errors: the same episode feels 11.9 N for 2.9 N, and still succeeds.)"""
-    s = run_episode(load_scenario(EXAMPLE, ["tilt_deg=90", "reality.profile=ideal"]),
+    grip point)."""
+    s = run_episode(load_scenario(EXAMPLE, ["tilt_deg=90", "reality.profile=ideal",
+                                            "controllers.friction_compensation=false"]),
                     seed=213907198).summary
     assert s["success"], s
     w = s["object_weight_N"]
     assert w > 2.0
     assert abs(s["load_at_release_N"] - w) <= 0.1 * w, s
+
+
+def test_friction_compensation_keeps_the_lab_load_estimate_near_the_truth():
+    """Under `lab` the UR3's current-based torques carry its joint friction (the stated model
+    times a seeded per-joint factor the robot does not know). With the stated model fed
+    forward from the commanded joint velocity, the load estimate's error against the true
+    force of the robot on the object stays within 2 N (median) while the robot touches the
+    object; without it the same episode's median error was 9.3 N (p95 12.7 N)."""
+    s = run_episode(load_scenario(EXAMPLE, ["tilt_deg=90"]), seed=213907198).summary
+    assert s["success"], s
+    err = s["observer_force_error_N"]["receiver"]
+    assert err["n"] > 100
+    assert err["median"] <= 2.0, err
 
 
 def check_sweep(s: dict, trials: int) -> None:

@@ -112,6 +112,9 @@ class _PreviewIO:
     def zero_load(self):
         pass
 
+    def commit_class(self, name):
+        pass
+
     def preview_reach(self, goal, legs):
         self.asked.append(goal)
         ok = len(self.asked) > self.n_bad

@@ -64,6 +64,9 @@ class ScriptedIO:
     def zero_load(self):
         self.calls.append("zero_load")
 
+    def commit_class(self, name):
+        self.calls.append(f"class_{name}")
+
     def retract(self, duration_s):
         self.calls.append("retract")
 
@@ -125,6 +128,13 @@ def _stall(io, ctx, t):
     io.status = ReachStatus("reach", 0.2, 1.0, 1.0, False, False, 1.0)
 
 
+def _object_moved(io, ctx, t):  # the person takes the object 0.1 m away during the reach
+    _goal_ctx(io, ctx, t)
+    io.status = ReachStatus("reach", 0.2, 1.0, 1.0, False, False, 0.2)
+    if t > 0.05:
+        io.latest, io.last_seen_s = estimate(t, (0.0, -0.50, 0.1)), t
+
+
 def _wrong(io, ctx, t):
     _goal_ctx(io, ctx, t)
     io.touch = FINGER
@@ -158,6 +168,11 @@ def _grasped(io, ctx, t):
 
 def _miss(io, ctx, t):
     io.touch, io.hand = NONE, HandStatus(True, True, 0.0)
+
+
+def _miss_again(io, ctx, t):  # the retry is spent
+    ctx.blackboard["grasp_retries"] = 1
+    _miss(io, ctx, t)
 
 
 def _arm_touch(io, ctx, t):
@@ -207,11 +222,15 @@ CASES = {
     ("track", "lost_track"): (_lost, 100),
     ("track", "timeout"): (_moving, 1100),
     ("reach", "reached"): (_reached, 100),
+    ("reach", "moved"): (_object_moved, 100),
     ("reach", "unreachable"): (_stall, 400),
     ("reach", "wrong_contact"): (_wrong, 100),
     ("reach", "timeout"): (_slow, 900),
     ("grasp", "grasped"): (_grasped, 100),
-    ("grasp", "miss"): (_miss, 100),
+    ("grasp", "retry"): (_miss, 100),
+    ("grasp", "miss"): (_miss_again, 100),
+    ("back_off", "done"): (_retreat_done, 100),
+    ("back_off", "timeout"): (_retreat_busy, 400),
     ("grasp", "wrong_contact"): (_arm_touch, 100),
     ("grasp", "timeout"): (_closing, 300),
     ("take_load", "released"): (_released, 100),
@@ -239,3 +258,51 @@ def test_transition(edge):
     setup, steps = EDGE_TESTS[edge]
     rec, io, ctx = run_state(state, setup, steps)
     assert (rec.source, rec.outcome, rec.target) == (state, outcome, target)
+
+
+def test_reach_does_not_end_moved_on_one_stray_estimate_or_a_small_drift():
+    """Two estimates 0.15 m off, then estimates 7 cm off (an object partly hidden by the
+    arm): Reach goes on (it stalls out later)."""
+    def setup(io, ctx, t):
+        _stall(io, ctx, t)
+        p = (0.0, -0.50, 0.1) if 0.05 < t < 0.07 else (0.0, -0.42, 0.1)
+        io.latest, io.last_seen_s = estimate(t, p), t
+
+    rec, _, _ = run_state("reach", setup, 400)
+    assert rec.outcome == "unreachable"
+
+
+def test_track_waits_while_the_object_is_out_of_reach():
+    """Held still 1 m from the shoulder the object is never 'still' for Track: it times out;
+    brought back within reach, the same stillness ends Track."""
+    def far(io, ctx, t):
+        io.latest, io.last_seen_s = estimate(t, (0.0, -1.0, 0.1)), t
+
+    rec, _, _ = run_state("track", far, 1100)
+    assert rec.outcome == "timeout"
+    rec, _, _ = run_state("track", _still, 150)
+    assert rec.outcome == "still"
+
+
+def test_back_off_opens_the_hand_and_keeps_watching_for_the_second_try():
+    """BackOff opens the hand, backs away, leaves the camera on and forgets the old estimate;
+    a second closing on nothing is a miss (one retry per episode)."""
+    rec, io, ctx = run_state("back_off", _retreat_done, 100)
+    assert rec.target == "track"
+    assert "open" in io.calls
+    assert "move_linear" in io.calls
+    assert [c for c in io.calls if c.startswith("perception")][-1] == "perception_True"
+    assert "estimate" not in ctx.blackboard
+    rec, _, ctx = run_state("grasp", _miss, 100)
+    assert (rec.outcome, ctx.blackboard["grasp_retries"]) == ("retry", 1)
+
+
+def test_take_load_does_not_carry_off_an_object_pressed_against_a_holding_hand():
+    """A load far above the expected weight (the lift presses against a person who still
+    holds the object) is not 'released': TakeLoad waits out its timeout (a safe hold)."""
+    def pressing(io, ctx, t):
+        _released(io, ctx, t)
+        io.load = 10.0  # 3.4 x the 2.94 N expected
+
+    rec, _, _ = run_state("take_load", pressing, 600)
+    assert rec.outcome == "timeout"

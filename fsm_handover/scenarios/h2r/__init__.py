@@ -10,6 +10,11 @@ is :meth:`H2REpisode.finish`:
 - ``success``: the machine ended in ``done``, the human let go, the object is in the robot's
   hand (touching it, not the floor);
 - ``miss``: the machine ended but the object is not in the hand;
+- ``human_let_go_early``: the person let go of the object before the robot held it (its
+  ``early_release`` behaviour: at the robot's first touch) and it is not in the robot's hand:
+  not the robot's doing;
+- ``human_kept``: the person withdrew the object and still holds it, away from the robot
+  (``withdraw``), and the robot's machine ended in a safe failure;
 - otherwise the machine's failure (``lost_track``, ``unreachable``, ``timeout_<state>``, ...),
   ``episode_timeout`` when the machine had not ended, ``fault`` when a state raised.
 """
@@ -32,7 +37,8 @@ from fsm_handover.trace import SignalRecord, TransitionRecord
 PAPER_SUCCESS = {"0": 0.81, "30": 0.77, "60": 0.54, "90": 0.0, "random": 0.63}
 GRIP_LINKS = ("palm_link", "grip_pad")
 ARM_LINKS = ("forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
-OUTCOMES = ("success", "wrong_contact", "miss", "unreachable", "lost_track", "timeout_detect",
+OUTCOMES = ("success", "wrong_contact", "miss", "human_let_go_early", "human_kept",
+            "unreachable", "lost_track", "timeout_detect",
             "timeout_track", "timeout_reach", "timeout_grasp", "timeout_take_load",
             "timeout_retract", "episode_timeout", "fault")
 GRAVITY_MPS2 = 9.81
@@ -150,6 +156,10 @@ class H2REpisode(Episode):
             outcome = "wrong_contact"
         elif outcome_fsm == "done" and in_hand and released:
             outcome = "success"
+        elif cell.human.release_reason == "early" and not in_hand:
+            outcome = "human_let_go_early"
+        elif cell.human.holding and cell.human.phase == "away" and outcome_fsm == "failed":
+            outcome = "human_kept"
         elif outcome_fsm == "done":
             outcome = "miss"
         elif failure:
@@ -179,6 +189,7 @@ class H2REpisode(Episode):
                                 else None),
             "human_contacts": sorted(self.human_contacts),
             "wrong_contacts": sorted(self.wrong_contacts),
+            "human_behaviour": self.sc.human.behaviour,
             "human_release": cell.human.release_reason,
             "load_at_release_N": bb.get("load_N"),
             "object_weight_N": cell.truth.object_weight_N(),

@@ -11,7 +11,7 @@ from typing import Any
 from fsm_handover import plugins
 from fsm_handover.agent import Agent, AgentContext
 from fsm_handover.errors import RobotReflex
-from fsm_handover.reality import agent_view
+from fsm_handover.reality import agent_view, nominal_friction
 from fsm_handover.scenarios.h2r.presentation import Presentation
 from fsm_handover.scenarios.h2r.schema import HumanToRobotScenario
 
@@ -56,6 +56,10 @@ def cell_config(sc: HumanToRobotScenario, pres: Presentation, seed: int) -> Any:
             tremor_amplitude_m=h.tremor_amplitude_m, tremor_freq_hz=h.tremor_freq_hz,
             release_fraction=h.release_fraction, release_hold_s=h.release_hold_s,
             release_pull_N=h.release_pull_N, grip_force_N=h.grip_force_N,
+            behaviour=h.behaviour, drift_speed_mps=h.drift_speed_mps, drift_max_m=h.drift_max_m,
+            late_release_s=h.late_release_s, touch_N=h.touch_N,
+            withdraw_after_s=h.withdraw_after_s, pull_back_m=h.pull_back_m,
+            represent_pause_s=h.represent_pause_s, represent_shift_m=h.represent_shift_m,
         ),
         hand=HandConfig(force_limit_Nm=sc.controllers.hand_force_limit_Nm),
         seed=int(seed),
@@ -133,6 +137,7 @@ def build_receiver(sc: HumanToRobotScenario, cell: Any, seed: int) -> H2RAgent:
         reach_qp_kwargs={"margin_m": c.margin_m, "q_window_rad": REACH_Q_WINDOW_RAD,
                          "obstacles": (mount_capsule(cell.cfg.base_xyz_m[2]),)},
         hand_force_limit_Nm=c.hand_force_limit_Nm,
+        friction_model=nominal_friction("ur3") if c.friction_compensation else None,
     )
     ctx = AgentContext(t_s=cell.t_s, agent="receiver", cfg=agent_view(sc), robot=io)
     return H2RAgent("receiver", ctx, build_receiver_machine_for(sc))

@@ -13,6 +13,7 @@ from typing import Literal
 
 from fsm_handover.config import FsmCfg, spec
 from fsm_handover.reality import RealityCfg
+from fsm_handover.sim_backends.human import BEHAVIOURS
 
 OBJECT_NAMES = ("bottle", "banana", "random")
 # the UR3's joints at rest, the hand up and away from the presentation region [rad]
@@ -45,6 +46,16 @@ class HumanCfg:
     release_hold_s: float = spec(0.08, lo=0.0, hi=2.0)
     release_pull_N: float = spec(12.0, lo=0.5, hi=200.0)
     grip_force_N: float = spec(60.0, lo=1.0, hi=500.0)
+    behaviour: Literal[BEHAVIOURS] = "steady"  # type: ignore[valid-type]
+    drift_speed_mps: float = spec(0.01, lo=0.0, hi=0.5, doc="drift: speed of the hand")
+    drift_max_m: float = spec(0.06, lo=0.0, hi=0.5, doc="drift: how far it drifts")
+    late_release_s: float = spec(1.0, lo=0.0, hi=30.0, doc="late_release: the delay")
+    touch_N: float = spec(1.0, lo=0.05, hi=50.0, doc="early_release: the touch it feels")
+    withdraw_after_s: tuple[float, float] = spec(
+        (1.5, 2.5), lo=0.0, hi=60.0, doc="withdraw/represent: after presenting, drawn")
+    pull_back_m: float = spec(0.25, lo=0.0, hi=1.0, doc="withdraw/represent: how far")
+    represent_pause_s: float = spec(1.5, lo=0.0, hi=60.0, doc="represent: time away")
+    represent_shift_m: float = spec(0.03, lo=0.0, hi=0.3, doc="represent: new pose offset")
 
 
 @dataclass(frozen=True)
@@ -97,6 +108,8 @@ class H2RControllersCfg:
     compliant_scale: float = spec(0.25, lo=0.01, hi=1.0)
     reach: Literal["qp", "policy"] = spec("qp", doc="the reach: model-based QP or a policy")
     policy_path: str = spec("", doc="a stable-baselines3 PPO zip (reach: policy)")
+    friction_compensation: bool = spec(
+        False, doc="take the UR3's stated friction of the commanded motion off its torques")
 
 
 @dataclass(frozen=True)
