@@ -28,3 +28,8 @@ human:
     xyz_min_m: [0.78, -0.22, 0.26]
     xyz_max_m: [0.92, 0.18, 0.40]
   pull_peak_N: [9.0, 13.0]
+# The world is not the robot's model: joint friction, link and payload mass errors, noisy and
+# biased torque sensors, encoders, a tick of latency, camera intrinsics and hand-eye errors
+# (`fsm-handover schema --kind r2h` lists each `reality.*` quantity; `ideal` = none of it).
+reality:
+  profile: lab          # ideal | lab | harsh

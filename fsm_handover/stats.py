@@ -11,7 +11,9 @@ import numpy as np
 def wilson_interval(
     successes: int, trials: int, z: float = 1.959963984540054
 ) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (95 % by default)."""
+    """Wilson score interval of a binomial proportion (95 % by default); the bounds are
+    clamped to ``[0, p]`` and ``[p, 1]`` (rounding puts the lower bound of 0 of n a hair above
+    0, which an error bar cannot draw)."""
     if trials <= 0:
         return (0.0, 1.0)
     if not 0 <= successes <= trials:
@@ -21,7 +23,7 @@ def wilson_interval(
     denom = 1.0 + z2 / trials
     centre = (p + z2 / (2 * trials)) / denom
     half = z * math.sqrt(p * (1 - p) / trials + z2 / (4 * trials * trials)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    return (min(max(0.0, centre - half), p), max(min(1.0, centre + half), p))
 
 
 def median_p95(values: Sequence[float]) -> dict[str, float | None]:

@@ -283,6 +283,36 @@ def _orthonormalise(T: np.ndarray) -> np.ndarray:
     return out
 
 
+def camera_models(backend, robots, calibration: str, T_hand_tcp: np.ndarray):
+    """Each wrist camera's model as a robot starts with it, from the scenario's
+    ``perception.camera_calibration``: ``"startup"`` (DLT of each robot's own camera on the
+    target, :func:`calibrate_camera`, as a lab does before the trial), a file from
+    ``fsm-handover calibrate`` (the giver's camera; the others keep their nominal model), or
+    ``""`` (the driver's nominal model: ``(None, None)``).
+
+    Returns ``(models, notes)``: ``models[name] = (K (3, 3) or None, T_tcp_cam (4, 4) or
+    None)`` and ``notes[name] = (event, value)`` for the robot's event list (a failed
+    calibration leaves the nominal model and says why: recorded, not fatal).
+    """
+    models = {name: (None, None) for name in robots}
+    notes: dict[str, tuple[str, object]] = {}
+    T_tcp_hand = inv_T(np.asarray(T_hand_tcp, dtype=float))
+    if calibration == "startup":
+        for name in robots:
+            try:
+                res = calibrate_camera(backend, name)
+            except CalibrationError as exc:
+                notes[name] = ("camera_calibration_failed", str(exc))
+                continue
+            models[name] = (np.asarray(res.K), T_tcp_hand @ res.T_hand_cam)
+            notes[name] = ("camera_calibrated", {"rms_px": round(res.rms_px, 3),
+                                                 "points": len(res.points)})
+    elif calibration:
+        K, T_hand_cam = load_camera_model(calibration)
+        models["giver"] = (K, T_tcp_hand @ T_hand_cam)
+    return models, notes
+
+
 def calibrate_giver_camera(backend, **kw) -> CalibrationResult:
     """:func:`calibrate_camera` of the giver's wrist camera."""
     return calibrate_camera(backend, "giver", **kw)

@@ -277,7 +277,7 @@ def _leaks(root, banned: tuple) -> list[str]:
 
 
 def test_no_agent_reaches_the_reality_section_or_its_draw():
-    """Under the `lab` profile, nothing reachable from any agent of either kind is the
+    """Under the `lab` profile, nothing reachable from any agent of any kind is the
     scenario's reality section, its draw, or a drawn part (the robots' sensors report
     measurements; the numbers of the gap live in the simulated world only)."""
     from fsm_handover.plugins import get
@@ -305,6 +305,20 @@ def test_no_agent_reaches_the_reality_section_or_its_draw():
         assert cell.cfg.reality is not None
         agent = build_receiver(hs, cell, 2)
         assert _leaks(agent, banned) == []
+    from fsm_handover.scenarios.r2h.build import build_giver
+    from fsm_handover.scenarios.r2h.cell import cell_config as r2h_cell_config
+    from fsm_handover.scenarios.r2h.cell import draw_r2h
+
+    rs = validate_scenario({"kind": "r2h", "reality": {"profile": "lab"}})
+    b = get("backend", "pybullet")(r2h_cell_config(rs, draw_r2h(rs, 3)))
+    try:
+        assert b.cell.reality is not None
+        agent = build_giver(rs, b)
+        assert _leaks(agent, banned) == []
+        assert agent.ctx.robot._reality is not None
+        assert agent.ctx.knowledge.K_cam is not None  # calibrated at start-up
+    finally:
+        b.close()
 
 
 def test_giver_calibrates_its_camera_at_startup_against_the_true_camera():

@@ -29,3 +29,12 @@ def test_median_p95_and_max():
     assert median_p95([1.0, 2.0, 3.0, 4.0, 5.0]) == {"median": 3.0, "p95": 4.8}
     assert median_max([3.0, None, 1.0]) == {"median": 2.0, "max": 3.0}
     assert median_p95([]) == {"median": None, "p95": None}
+
+
+def test_wilson_bounds_contain_the_rate_at_the_ends():
+    """0 of n and n of n: the interval's ends are exactly the rate (no rounding past it)."""
+    for n in range(1, 40):
+        lo, hi = wilson_interval(0, n)
+        assert lo == 0.0 < hi
+        lo, hi = wilson_interval(n, n)
+        assert lo < hi == 1.0

@@ -15,6 +15,7 @@ import numpy as np
 
 from fsm_handover.agent import Agent, AgentContext, Knowledge, Perception
 from fsm_handover.frames import inv_T, make_T, pose_from_xyz_rpy
+from fsm_handover.reality import agent_view
 from fsm_handover.scenarios.r2h.cell import region_centre_base_m
 from fsm_handover.scenarios.r2h.schema import RobotToHumanScenario
 from fsm_handover.scenarios.shaft_r2r.build import build_controller, build_detector, make_plugin
@@ -77,12 +78,11 @@ def build_giver(sc: RobotToHumanScenario, backend: Any) -> Agent:
 
     T_wb = T_world_base(sc.robots.giver)
     T_world_box = pose_from_xyz_rpy(sc.scene.box.xyz_m, np.radians(sc.scene.box.rpy_deg))
-    T_tcp_cam = K_cam = None
-    if sc.perception.camera_calibration:
-        from fsm_handover.perception.calibration_scene import load_camera_model
+    from fsm_handover.perception.calibration_scene import camera_models
 
-        K_cam, T_hand_cam = load_camera_model(sc.perception.camera_calibration)
-        T_tcp_cam = inv_T(make_T(np.eye(3), [0.0, 0.0, TCP_IN_HAND_M])) @ T_hand_cam
+    models, notes = camera_models(backend, ("giver",), sc.perception.camera_calibration,
+                                  make_T(np.eye(3), [0.0, 0.0, TCP_IN_HAND_M]))
+    K_cam, T_tcp_cam = models["giver"]
     h = sc.handover
     kn = R2HKnowledge(
         T_base_box_nominal=inv_T(T_wb) @ T_world_box,
@@ -104,10 +104,13 @@ def build_giver(sc: RobotToHumanScenario, backend: Any) -> Agent:
         hand_detector=build_hand_detector(sc),
     )
     robot = backend.robot("giver")
-    ctx = AgentContext(t_s=backend.t_s, agent="giver", cfg=sc, robot=robot,
+    view = agent_view(sc)
+    ctx = AgentContext(t_s=backend.t_s, agent="giver", cfg=view, robot=robot,
                        control=build_controller(sc), camera=robot.cameras["wrist"],
                        perception=perception, knowledge=kn)
-    return Agent("giver", ctx, giver_machine_for(sc))
+    for event in notes.values():
+        ctx.note(*event)
+    return Agent("giver", ctx, giver_machine_for(view))
 
 
 __all__ = ["R2HKnowledge", "R2HPerception", "build_giver", "giver_machine_for"]

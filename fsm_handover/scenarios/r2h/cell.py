@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fsm_handover.reality import world_draw
 from fsm_handover.scenarios.r2h.schema import RobotToHumanScenario
 from fsm_handover.scenarios.shaft_r2r.cell import (
     BOX_INNER_SIZE_M,
@@ -89,6 +90,7 @@ def cell_config(sc: RobotToHumanScenario, draw: R2HDraw) -> object:
         shaft_xy_yaw_in_box=d.shaft_xy_yaw_in_box,
         marker_xyz_in_hand_m=MARKER_XYZ_IN_HAND_M,
         marker_rpy_in_hand_rad=MARKER_RPY_IN_HAND_RAD,
+        reality=world_draw(sc.reality, d.seed),
     )
 
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from fsm_handover.config import ControllersCfg, DetectorCfg, FsmCfg, PoseCfg, spec
+from fsm_handover.reality import RealityCfg
 from fsm_handover.scenarios.shaft_r2r.schema import SHAFTS, RobotCfg, ShaftBackendCfg
 from fsm_handover.sim_backends.taking_human import BEHAVIOURS
 
@@ -42,7 +43,9 @@ class R2HPerceptionCfg:
     detector: DetectorCfg = spec(DetectorCfg())
     detect_retries: int = spec(3, lo=0, hi=20)
     camera_calibration: str = spec(
-        "", doc="giver camera calibration YAML from `fsm-handover calibrate` ('' = renderer's K)"
+        "startup",
+        doc="giver camera model: 'startup' (DLT on the calibration target as the cell starts), "
+            "a YAML from `fsm-handover calibrate`, or '' (the driver's nominal K and CAD mount)",
     )
     hand: HandDetectorCfg = spec(HandDetectorCfg())
 
@@ -124,3 +127,5 @@ class RobotToHumanScenario:
     handover: R2HHandoverCfg = spec(R2HHandoverCfg())
     scene: R2HSceneCfg = spec(R2HSceneCfg())
     human: HumanCfg = spec(HumanCfg())
+    reality: RealityCfg = spec(
+        RealityCfg(), doc="how the simulated world differs from the robot's model")

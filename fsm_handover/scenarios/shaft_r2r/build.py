@@ -96,6 +96,7 @@ def build_detector(sc: ShaftScenario, truth: Any) -> Any:
 def build_agents(sc: ShaftScenario, backend: Any) -> tuple[Agent, Agent]:
     """The giver and the receiver, each from its own robot interface and prior knowledge."""
     from fsm_handover.perception import GraspEstimator, MarkerTracker, StabilityMonitor
+    from fsm_handover.perception.calibration_scene import camera_models
     from fsm_handover.sim_backends.assets import SHAFT_SPECS, marker_spec
     from fsm_handover.states.machines import giver_machine, receiver_machine
 
@@ -103,28 +104,9 @@ def build_agents(sc: ShaftScenario, backend: Any) -> tuple[Agent, Agent]:
     T_world_box = pose_from_xyz_rpy(sc.scene.box.xyz_m, np.radians(sc.scene.box.rpy_deg))
     T_ex = pose_from_xyz_rpy(sc.scene.exchange.xyz_m, np.radians(sc.scene.exchange.rpy_deg))
     T_hand_tcp = make_T(np.eye(3), [0.0, 0.0, TCP_IN_HAND_M])
-    K_cam = T_tcp_cam = None
-    calib = sc.perception.camera_calibration
-    models = {"giver": (None, None), "receiver": (None, None)}
-    notes: dict[str, tuple[str, Any]] = {}
-    if calib == "startup":  # the lab's procedure before the trial: DLT on the target
-        from fsm_handover.perception.calibration_scene import calibrate_camera
-        from fsm_handover.perception.dlt_calibration import CalibrationError
-
-        for name in models:  # each robot its own wrist camera
-            try:
-                res = calibrate_camera(backend, name)
-                models[name] = (np.asarray(res.K), inv_T(T_hand_tcp) @ res.T_hand_cam)
-                notes[name] = ("camera_calibrated", {"rms_px": round(res.rms_px, 3),
-                                                     "points": len(res.points)})
-            except CalibrationError as exc:  # the nominal model then: recorded, not fatal
-                notes[name] = ("camera_calibration_failed", str(exc))
-        K_cam, T_tcp_cam = models["giver"]
-    elif calib:  # a calibration file replaces the camera driver's nominal model
-        from fsm_handover.perception.calibration_scene import load_camera_model
-
-        K_cam, T_hand_cam = load_camera_model(calib)
-        T_tcp_cam = inv_T(T_hand_tcp) @ T_hand_cam
+    models, notes = camera_models(backend, ("giver", "receiver"),
+                                  sc.perception.camera_calibration, T_hand_tcp)
+    K_cam, T_tcp_cam = models["giver"]
     giver_kn = Knowledge(
         T_base_box_nominal=inv_T(T_wb_g) @ T_world_box,
         T_base_exchange=T_ex,
