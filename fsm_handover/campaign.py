@@ -1,12 +1,24 @@
-"""Campaigns: many seeded trials of a scenario of any kind, optionally swept over one key.
+"""Campaigns: many seeded trials of a scenario of any kind, optionally swept over keys.
 
 Trial ``i`` of a campaign with seed ``S`` gets a seed derived from ``(S, i)`` alone
 (``numpy.random.SeedSequence(S).spawn``), so the per-trial results do not depend on the
 executor, the number of workers or the order in which the trials finish; every sweep group
-runs the same seeds. A campaign folder holds:
+runs the same seeds.
+
+Sweeps (``--sweep KEY=V1,V2,...``, several allowed) are one at a time, not a grid: each value
+of each swept key is one group, whose ``params`` are ``{KEY: value}`` alone and whose scenario
+sets that key only (every other swept key keeps the scenario's value). A value that is the
+scenario's own value is a group of its own under each key (not merged across keys), so every
+key's curve has all its points. A key swept twice, or a value given twice for one key, is
+bad input.
+
+A campaign folder holds:
 
 - ``campaign.json``: the plan (scenario, overrides, sweep, seeds, each group's resolved
-  scenario, every trial's index and seed); ``--resume`` accepts only the same plan;
+  scenario, every trial's index and seed); ``--resume`` accepts only the same plan. Its
+  ``sweep`` is ``null`` (not swept), the ``KEY=V1,...`` text (one sweep, as before several
+  were possible) or the list of those texts (several, in the order given): read it with
+  :func:`sweep_texts`;
 - ``trials.jsonl``: one complete JSON line per trial, appended and flushed as each trial
   finishes, rewritten in index order when the campaign ends (so it is the same file for
   any executor and worker count, up to :data:`RUN_FIELDS`);
@@ -138,21 +150,36 @@ def crashed_record(job: TrialJob, reason: str, kind: str | None = None) -> dict[
             "params": dict(job.params)}
 
 
+def sweep_texts(sweep: str | Sequence[str] | None) -> list[str]:
+    """The sweeps of a plan's (or a summary's) ``sweep`` field, or of ``run_campaign``'s
+    argument, as a list of ``KEY=V1,...`` texts (``None`` or ``""``: none)."""
+    if not sweep:
+        return []
+    return [sweep] if isinstance(sweep, str) else [str(t) for t in sweep]
+
+
+def _split_sweep(text: str) -> tuple[str, list[str]]:
+    key, _, vals = text.partition("=")
+    return key.strip(), [v.strip() for v in vals.split(",") if v.strip()]
+
+
 def parse_sweep(text: str | None, sc: Any, *, file: str | None = None
                 ) -> tuple[str | None, list[str]]:
     """``key=v1,v2,...`` -> (key, values as text); the key must be a scalar key of the
-    scenario ``sc``'s schema."""
+    scenario ``sc``'s schema, each value given once."""
     if not text:
         return None, []
     if "=" not in text:
         raise ConfigError(f"--sweep expects KEY=V1,V2,..., found {text!r}", key="--sweep",
                           file=file)
-    key, _, vals = text.partition("=")
-    key = key.strip()
-    values = [v.strip() for v in vals.split(",") if v.strip()]
+    key, values = _split_sweep(text)
     if not key or not values:
         raise ConfigError(f"--sweep expects KEY=V1,V2,..., found {text!r}", key=key or "--sweep",
                           file=file)
+    twice = sorted({v for v in values if values.count(v) > 1})
+    if twice:
+        raise ConfigError(f"--sweep: value(s) {', '.join(twice)} given more than once",
+                          file=file, key=key)
     node: Any = sc
     for part in key.split("."):
         names = [f.name for f in dataclasses.fields(node)] if dataclasses.is_dataclass(
@@ -166,6 +193,23 @@ def parse_sweep(text: str | None, sc: Any, *, file: str | None = None
     for v in values:
         parse_override(f"{key}={v}")
     return key, values
+
+
+def parse_sweeps(sweep: str | Sequence[str] | None, sc: Any, *, file: str | None = None
+                 ) -> list[tuple[str, list[str]]]:
+    """Every ``--sweep`` (:func:`parse_sweep`) as ``[(key, values), ...]`` in the order
+    given; a key swept twice is a :class:`ConfigError` naming it."""
+    out: list[tuple[str, list[str]]] = []
+    for text in sweep_texts(sweep):
+        key, values = parse_sweep(text, sc, file=file)
+        if key is None:
+            raise ConfigError("--sweep expects KEY=V1,V2,..., found ''", key="--sweep",
+                              file=file)
+        if any(k == key for k, _ in out):
+            raise ConfigError("--sweep: this key is swept twice (give each key one --sweep "
+                              "with all its values)", file=file, key=key)
+        out.append((key, values))
+    return out
 
 
 def summarize(trials: Sequence[dict[str, Any]], kind: Any) -> dict[str, Any]:
@@ -195,28 +239,32 @@ class CampaignInterrupted(FsmHandoverError):
 
 
 def campaign_plan(scenario: str | Path, *, trials: int, overrides: Sequence[str] = (),
-                  sweep: str | None = None, seed: int = 0) -> dict[str, Any]:
+                  sweep: str | Sequence[str] | None = None, seed: int = 0) -> dict[str, Any]:
     """What a campaign runs, as plain data (written to ``campaign.json``): the scenario,
-    its overrides, the sweep, the seeds, every group's resolved scenario and every trial's
+    its overrides, the sweeps, the seeds, every group's resolved scenario and every trial's
     ``[index, seed]``. A campaign resumes only under the same plan.
 
+    ``sweep``: one ``KEY=V1,...`` text or several (one at a time, see the module's doc).
     Every group and override is validated here (a :class:`ConfigError` names the key).
     """
     if trials < 1:
         raise ConfigError(f"--trials must be >= 1, found {trials}", key="--trials")
     path = str(scenario)
     base = load_scenario(path, list(overrides))
-    key, values = parse_sweep(sweep, base, file=path)
+    sweeps = parse_sweeps(sweep, base, file=path)
+    texts = sweep_texts(sweep)
     groups = []
-    for extra, params in ([((f"{key}={v}",), {key: v}) for v in values] if key
-                          else [((), {})]):
+    for extra, params in ([((f"{key}={v}",), {key: v}) for key, values in sweeps
+                           for v in values] or [((), {})]):
         sc = load_scenario(path, [*overrides, *extra])  # every group valid before a run
         groups.append({"params": params, "overrides": [*overrides, *extra],
                        "scenario": to_dict(sc)})
     seeds = trial_seeds(seed, trials)
     return {
         "kind": kind_of(base).name, "name": base.name, "scenario": path,
-        "overrides": list(overrides), "sweep": sweep, "seed": seed,
+        "overrides": list(overrides),
+        # one sweep: its text (the layout of campaigns from before several sweeps)
+        "sweep": (texts[0] if len(texts) == 1 else texts) or None, "seed": seed,
         "trials_per_group": trials, "groups": groups,
         "trials": [[gi * trials + i, s] for gi in range(len(groups)) for i, s in
                    enumerate(seeds)],
@@ -235,8 +283,9 @@ def plan_jobs(plan: dict[str, Any]) -> list[TrialJob]:
 def plan_differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     """What differs between two plans, one line each (empty: the same campaign)."""
     lines = [f"{k}: {old.get(k)!r} in the campaign, {new.get(k)!r} now"
-             for k in ("kind", "scenario", "overrides", "sweep", "seed", "trials_per_group")
+             for k in ("kind", "scenario", "overrides", "seed", "trials_per_group")
              if old.get(k) != new.get(k)]
+    lines += sweep_differences(old.get("sweep"), new.get("sweep"))
     if lines:
         return lines
     for go, gn in zip(old["groups"], new["groups"], strict=False):
@@ -246,6 +295,32 @@ def plan_differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
                          f"in the campaign, {b!r} in the file now")
     if not lines and old["trials"] != new["trials"]:
         lines.append("trial seeds differ")
+    return lines
+
+
+def sweep_differences(old: str | Sequence[str] | None, new: str | Sequence[str] | None
+                      ) -> list[str]:
+    """What differs between two campaigns' sweeps, one line each (the swept keys, their
+    order, a key's values); texts that differ only in spacing are the same sweep."""
+    a = [_split_sweep(t) for t in sweep_texts(old)]
+    b = [_split_sweep(t) for t in sweep_texts(new)]
+    if a == b:
+        return []
+    ka, kb = [k for k, _ in a], [k for k, _ in b]
+    lines = []
+    gone, added = [k for k in ka if k not in kb], [k for k in kb if k not in ka]
+    if gone:
+        lines.append(f"sweep: {', '.join(gone)} swept in the campaign, not now")
+    if added:
+        lines.append(f"sweep: {', '.join(added)} swept now, not in the campaign")
+    va, vb = dict(a), dict(b)
+    for k in ka:
+        if k in vb and va[k] != vb[k]:
+            lines.append(f"sweep {k}: values {','.join(va[k])} in the campaign, "
+                         f"{','.join(vb[k])} now")
+    if not lines:
+        lines.append(f"sweep: keys in the order {', '.join(ka)} in the campaign, "
+                     f"{', '.join(kb)} now")
     return lines
 
 
@@ -281,7 +356,7 @@ def run_campaign(
     *,
     trials: int,
     overrides: Sequence[str] = (),
-    sweep: str | None = None,
+    sweep: str | Sequence[str] | None = None,
     workers: int | None = None,
     seed: int = 0,
     out_dir: str | Path | None = None,
@@ -291,7 +366,8 @@ def run_campaign(
     resume: bool = False,
     report: bool = True,
 ) -> dict[str, Any]:
-    """Run ``trials`` seeded episodes of ``scenario`` (per sweep value); write
+    """Run ``trials`` seeded episodes of ``scenario`` (per sweep value; ``sweep``: one
+    ``KEY=V1,...`` text or several, one key at a time); write
     ``campaign.json`` (the plan), ``trials.jsonl`` (appended trial by trial),
     ``summary.json`` and ``report.html`` into ``out_dir``; return the summary.
 
@@ -358,12 +434,12 @@ def campaign_summary(plan: dict[str, Any], results: Sequence[dict[str, Any]]
         "seed": plan["seed"], "sweep": plan["sweep"],
         "trials_per_group": plan["trials_per_group"], **summarize(results, kind),
     }
-    key = plan["sweep"].partition("=")[0].strip() if plan["sweep"] else None
-    if key is not None:
+    if sweep_texts(plan["sweep"]):
         summary["groups"] = [
             {"params": g["params"],
              **summarize([t for t in results if t["params"] == g["params"]], kind),
-             **kind.group_fields(key, g["params"][key])}
+             **{k: v for key, value in g["params"].items()
+                for k, v in kind.group_fields(key, value).items()}}
             for g in plan["groups"]
         ]
     return summary
@@ -378,13 +454,16 @@ def _write_lines(path: Path, records: Sequence[dict[str, Any]]) -> None:
 
 def format_table(summary: dict[str, Any]) -> str:
     """The campaign as a table: one row per group (and one for all trials)."""
-    rows = ["group                       trials  success  95% CI        paper  outcomes"]
     groups = summary.get("groups") or []
-    for g in [*groups, {"params": {"all": ""}, **summary}] if groups else [summary]:
-        label = ",".join(f"{k}={v}" if v != "" else k for k, v in g.get("params", {}).items())
+    shown = [*groups, {"params": {"all": ""}, **summary}] if groups else [summary]
+    labels = [",".join(f"{k}={v}" if v != "" else k for k, v in g.get("params", {}).items())
+              or "all" for g in shown]
+    width = max(26, *(len(s) for s in labels))
+    rows = [f"{'group':{width}s}  trials  success  95% CI        paper  outcomes"]
+    for g, label in zip(shown, labels, strict=True):
         lo, hi = g["success_ci95"]
         paper = g.get("paper_success_rate")
-        rows.append(f"{label or 'all':26s} {g['trials']:7d}  {100 * g['success_rate']:5.1f} %  "
+        rows.append(f"{label:{width}s} {g['trials']:7d}  {100 * g['success_rate']:5.1f} %  "
                     f"[{100 * lo:4.0f}, {100 * hi:4.0f}] %  "
                     f"{'    -' if paper is None else f'{100 * paper:3.0f} %'}  {g['outcomes']}")
     return "\n".join(rows)

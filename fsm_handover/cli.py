@@ -239,8 +239,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=None, help="default: the number of cores")
     p.add_argument("--seed", type=int, default=None, help="campaign seed (default 0)")
     p.add_argument("--out", default=None, help="output folder (default runs/campaign_<name>)")
-    p.add_argument("--sweep", default=None, metavar="KEY=V1,V2,...",
-                   help="one group of trials per value of a scalar scenario key")
+    p.add_argument("--sweep", default=None, action="append", metavar="KEY=V1,V2,...",
+                   help="one group of trials per value of a scalar scenario key; repeat for "
+                   "several keys, swept one at a time (not a grid): each value of each key "
+                   "is one group, the other swept keys keeping the scenario's value")
     p.add_argument("--executor", choices=("process", "ray"), default="process",
                    help="local worker processes (default) or Ray tasks")
     p.add_argument("--address", default=None, metavar="auto|HOST:PORT",

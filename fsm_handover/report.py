@@ -3,10 +3,11 @@ a campaign or a single run.
 
 - A campaign folder (``trials.jsonl``, ``campaign.json``): the success rate with its
   Wilson 95 % interval per group (and ``curves.png``, success rate against the swept value,
-  when swept), outcome bars, the distributions of every numeric field the trial records
-  have (duration, peak forces, time to grasp, ...), the slowest and the failed trials with
-  their seeds and the command that replays each one, and the resolved scenario. Computed
-  from ``trials.jsonl`` and the plan alone (:func:`write_campaign_report`).
+  one panel per swept key, when swept), outcome bars, the distributions of every numeric
+  field the trial records have (duration, peak forces, time to grasp, ...), the slowest
+  and the failed trials with their seeds and the command that replays each one, and the
+  resolved scenario. Computed from ``trials.jsonl`` and the plan alone
+  (:func:`write_campaign_report`).
 - A run folder (``trace.jsonl``): the summary's figures, the timeline, the force plot, each
   machine's diagram with the states it visited and the edges it took highlighted (with
   their counts and first times), and the event list. The visualisation is computed from
@@ -152,24 +153,34 @@ def _group_rows(plan: dict[str, Any], trials: Sequence[dict[str, Any]]):
 
 
 def _curves(plan: dict[str, Any], trials: Sequence[dict[str, Any]], path: Path) -> str:
-    """Success rate with its 95 % interval against the swept value (one panel per swept
-    key); the values that are not numbers are placed in order."""
+    """Success rate with its 95 % interval against the swept value, one panel per swept
+    key (in the order swept; with several, the other keys at the scenario's value); a key
+    whose values are all numbers has a numeric axis, any other its values in order."""
     rows = list(_group_rows(plan, trials))
-    keys = sorted({k for g in plan["groups"] for k in g["params"]})
-    fig, axes = plt.subplots(1, len(keys), figsize=(5.5 * len(keys), 3.6), squeeze=False)
-    for ax, key in zip(axes[0], keys, strict=True):
-        labels = [str(g["params"][key]) for g, *_ in rows]
+    keys = list(dict.fromkeys(k for g in plan["groups"] for k in g["params"]))
+    cols = min(3, len(keys))
+    nrows = -(-len(keys) // cols)
+    fig, axes = plt.subplots(nrows, cols, figsize=(5.5 * cols, 3.6 * nrows), squeeze=False)
+    for ax in axes.flat[len(keys):]:
+        ax.set_visible(False)
+    for ax, key in zip(axes.flat, keys, strict=False):
+        mine = [r for r in rows if key in r[0]["params"]]
+        labels = [str(g["params"][key]) for g, *_ in mine]
         try:
             x = np.array([float(v) for v in labels])
         except ValueError:
             x = np.arange(len(labels), dtype=float)
-        rate = np.array([w / len(ts) if ts else np.nan for _, ts, w, _, _ in rows])
-        lo = np.array([r[3] for r in rows])
-        hi = np.array([r[4] for r in rows])
-        ax.errorbar(x, 100 * rate, yerr=[100 * (rate - lo), 100 * (hi - rate)], fmt="o-",
-                    capsize=4, color="tab:blue", label="success (95 % CI)")
+        rate = np.array([w / len(ts) if ts else np.nan for _, ts, w, _, _ in mine])
+        lo = np.array([r[3] for r in mine])
+        hi = np.array([r[4] for r in mine])
+        # clipped at 0: the interval's rounding can put a bound 1e-17 past the rate (0 of 3)
+        yerr = np.clip([100 * (rate - lo), 100 * (hi - rate)], 0.0, None)
+        ax.errorbar(x, 100 * rate, yerr=yerr, fmt="o-", capsize=4, color="tab:blue",
+                    label="success (95 % CI)")
         ax.set_xticks(x, labels)
         ax.set_xlabel(key)
+        if len(keys) > 1:
+            ax.set_title("other swept keys at the scenario's value", fontsize=8)
         ax.set_ylabel("success rate [%]")
         ax.set_ylim(-5, 105)
         ax.grid(alpha=0.3)
@@ -217,7 +228,7 @@ def _distributions(fields: dict[str, list[float]]) -> str:
 def write_campaign_report(folder: str | Path) -> Path:
     """``report.html`` (and ``curves.png`` when swept) of a campaign folder, from its
     ``trials.jsonl`` and ``campaign.json``."""
-    from fsm_handover.campaign import PLAN_FILE, TRIALS_FILE, read_trials
+    from fsm_handover.campaign import PLAN_FILE, TRIALS_FILE, read_trials, sweep_texts
 
     d = Path(folder)
     if not (d / PLAN_FILE).is_file():
@@ -231,7 +242,7 @@ def write_campaign_report(folder: str | Path) -> Path:
             _table(["scenario", "overrides", "sweep", "campaign seed", "trials", "success",
                     "success rate", "95 % CI"],
                    [[plan["scenario"], " ".join(plan["overrides"]) or "-",
-                     plan["sweep"] or "-", plan["seed"],
+                     "; ".join(sweep_texts(plan["sweep"])) or "-", plan["seed"],
                      f"{total} of {planned}" if total != planned else total, wins,
                      f"{100 * wins / total:.1f} %" if total else "-",
                      f"[{100 * lo:.1f}, {100 * hi:.1f}] %"]])]
