@@ -204,6 +204,8 @@ def _outcome_bars(plan: dict[str, Any], trials: Sequence[dict[str, Any]]) -> str
     ax.set_ylabel("trials")
     ax.legend(fontsize=8, bbox_to_anchor=(1.01, 1), loc="upper left")
     ax.tick_params(axis="x", labelsize=8)
+    if max(map(len, labels)) > 18:  # wider than a bar's slot at 8 pt: slanted
+        plt.setp(ax.get_xticklabels(), rotation=25, ha="right", rotation_mode="anchor")
     fig.tight_layout()
     return _png(fig)
 
