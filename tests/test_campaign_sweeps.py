@@ -140,7 +140,8 @@ def test_bad_sweeps_exit_2_naming_the_key_before_anything_runs(tmp_path, capsys,
     """A key swept twice, an unknown key, a section, a value given twice for a key, a bad
     value of the second sweep: exit 2 naming the key; no trial runs."""
     args = [x for s in sweeps for x in ("--sweep", s)]
-    assert main(["campaign", str(H2R), "--out", str(tmp_path / "c"), *args]) == 2
+    assert main(["campaign", str(H2R), "--trials", "1", "--workers", "1", "--out",
+                 str(tmp_path / "c"), *args]) == 2
     err = capsys.readouterr().err
     assert expect in err, err
     assert not (tmp_path / "c").exists()
