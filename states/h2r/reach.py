@@ -5,13 +5,15 @@ off the object while it turns), to the pre-grasp point ``pre_m`` back (``pre``),
 straight line along the palm normal at ``approach_speed_mps`` until the palm touches
 (``approach``).
 
-The goal is frozen from the estimate that ended Track (the human holds still), and the
-camera keeps watching through the entry and pre-grasp legs: when ``moved_frames`` estimates
-in a row put the grasp point more than ``moved_m`` from where the goal was planned (the
-person withdraws the object or presents it elsewhere), Reach ends ``moved`` and the machine
-tracks again (the last leg, with the hand in front of the object, is not watched). The arm
-entering the image shifts a partly hidden object's estimate by several centimetres, so the
-bound is 12 cm: a slow drift is not a move. By default
+The goal is frozen from the estimate that ended Track (the human holds still). With
+``moved_m`` set, the camera keeps watching through the entry and pre-grasp legs: when
+``moved_frames`` estimates in a row put the grasp point more than ``moved_m`` from where the
+goal was planned (the person withdraws the object or presents it elsewhere), Reach ends
+``moved`` and the machine tracks again (the last leg, with the hand in front of the object,
+is not watched). It is off by default: with the arm in the side camera's image, the colour
+tracker's estimate of a partly hidden object jumps by up to 17 cm (three frames in a row,
+ideal world, tilt 0, seed 3757552657), which aborts good reaches; a person who takes the
+object back is met by Grasp's retry instead. By default
 (``approach="front"``) the palm faces the object from the robot's side, with the hand's roll
 about the axis chosen by :func:`~.geometry.front_approach`, and the grasp point is moved
 ``shift_m`` along the axis away from the human's hand. A trained policy can replace the QP:
@@ -75,7 +77,7 @@ class Reach(H2RState):
                  entry_fingers: float = 0.0, shift_m: float = 0.03,
                  candidates: int = 6, relaxed_obj_margin_m: float | None = 0.0,
                  preview_tol_m: float = 0.010, finger_shift_m: float = 0.01,
-                 moved_m: float | None = 0.12, moved_frames: int = 3) -> None:
+                 moved_m: float | None = None, moved_frames: int = 3) -> None:
         super().__init__(name, timeout_s=timeout_s)
         self.moved_m, self.moved_frames = moved_m, int(moved_frames)
         self._est0 = None

@@ -89,10 +89,13 @@ class ScriptedIO:
         self.calls.append(f"compliant_{on}")
 
 
+WATCHING = {"reach": {"moved_m": 0.12}}  # the reach's watch on (off by default)
+
+
 def run_state(name: str, setup, steps: int = 400, dt: float = 0.01):
     """Enter ``name`` of a fresh machine, apply ``setup(io, ctx, t)`` each tick, return the
     first transition leaving that state."""
-    m = build_receiver_machine()
+    m = build_receiver_machine(WATCHING)
     io = ScriptedIO()
     ctx = AgentContext(agent="receiver", robot=io)
     records = []
