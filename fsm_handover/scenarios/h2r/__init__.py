@@ -15,6 +15,9 @@ is :meth:`H2REpisode.finish`:
   not the robot's doing;
 - ``human_kept``: the person withdrew the object and still holds it, away from the robot
   (``withdraw``), and the robot's machine ended in a safe failure;
+- ``robot_dropped``: the robot pulled or pushed the object out of the person's hand (the
+  person let go on the pull it felt) and the object is not in the robot's hand: a drop of
+  the robot's doing;
 - otherwise the machine's failure (``lost_track``, ``unreachable``, ``timeout_<state>``, ...),
   ``episode_timeout`` when the machine had not ended, ``fault`` when a state raised.
 """
@@ -38,6 +41,7 @@ PAPER_SUCCESS = {"0": 0.81, "30": 0.77, "60": 0.54, "90": 0.0, "random": 0.63}
 GRIP_LINKS = ("palm_link", "grip_pad")
 ARM_LINKS = ("forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
 OUTCOMES = ("success", "wrong_contact", "miss", "human_let_go_early", "human_kept",
+            "robot_dropped",
             "unreachable", "lost_track", "timeout_detect",
             "timeout_track", "timeout_reach", "timeout_grasp", "timeout_take_load",
             "timeout_retract", "episode_timeout", "fault")
@@ -160,6 +164,9 @@ class H2REpisode(Episode):
             outcome = "human_let_go_early"
         elif cell.human.holding and cell.human.phase == "away" and outcome_fsm == "failed":
             outcome = "human_kept"
+        elif (cell.human.release_reason == "pulled" and not in_hand
+              and cell.truth.object_touches("floor")):
+            outcome = "robot_dropped"
         elif outcome_fsm == "done":
             outcome = "miss"
         elif failure:
