@@ -164,6 +164,9 @@ class ReceiverIO(Protocol):
 
     def load_N(self) -> float: ...
 
+    # the force on the hand from outside [N] (3,), base frame
+    def hand_force_N(self) -> np.ndarray: ...
+
     def set_compliant(self, on: bool) -> None: ...
 
 
@@ -282,6 +285,7 @@ class ReceiverAgent:
         self._hand_speed = 0.0
         self._wrench = np.zeros(6)
         self._load_f = 0.0
+        self._force_f = np.zeros(3)
         self._load_bias = 0.0
         self.n_frames = 0
         self.n_detections = 0
@@ -476,6 +480,11 @@ class ReceiverAgent:
         """Vertical load the hand carries [N] (observer, filtered; > 0 = pulled down)."""
         return self._load_f - self._load_bias
 
+    def hand_force_N(self) -> np.ndarray:
+        """The force on the hand from outside [N] (3,), base frame (observer, filtered like
+        the load; not zeroed)."""
+        return self._force_f.copy()
+
     def zero_load(self) -> None:
         """Take the present load as zero (before taking an object)."""
         self._load_bias = self._load_f
@@ -537,6 +546,7 @@ class ReceiverAgent:
         f = w[:3]
         a = min(1.0, self.dt_s / 0.03)
         self._load_f += a * (-float(f[2]) - self._load_f)
+        self._force_f += a * (f - self._force_f)
         # hand settling
         if self._tick % 10 == 0:
             hand = self.robot.gripper.state()

@@ -44,6 +44,7 @@ TRANSITIONS: dict[tuple[str, str], str] = {
     ("take_load", "timeout"): "safe_hold",
     ("retract", "done"): "done",
     ("retract", "dropped"): "safe_retreat",
+    ("retract", "tug"): "safe_hold",
     ("retract", "timeout"): "safe_hold",
     ("safe_retreat", "done"): "failed",
     ("safe_retreat", "timeout"): "failed",

@@ -34,6 +34,7 @@ class ScriptedIO:
         self.hand = HandStatus(False, False, 1.0)
         self.touch = NONE
         self.load = 0.0
+        self.force = (0.0, 0.0, -3.0)
         self.calls: list[str] = []
 
     def perception_on(self, on):
@@ -84,6 +85,9 @@ class ScriptedIO:
 
     def load_N(self):
         return self.load
+
+    def hand_force_N(self):
+        return np.array(self.force)
 
     def set_compliant(self, on):
         self.calls.append(f"compliant_{on}")
@@ -210,6 +214,11 @@ def _busy(io, ctx, t):
     io.status = ReachStatus("lift", 0.0, 0.0, 1.0, False, False)
 
 
+def _tugged(io, ctx, t):  # someone holds on: the force grows 40 N/s once the retract moves
+    _busy(io, ctx, t)
+    io.force = (-40.0 * t, 0.0, -3.0)
+
+
 def _retreat_done(io, ctx, t):
     io.status = ReachStatus("lift", 0.0, 0.0, 1.0, True, False)
 
@@ -241,6 +250,7 @@ CASES = {
     ("take_load", "timeout"): (_holding, 600),
     ("retract", "done"): (_done_motion, 100),
     ("retract", "dropped"): (_dropped, 100),
+    ("retract", "tug"): (_tugged, 100),
     ("retract", "timeout"): (_busy, 500),
     ("safe_retreat", "done"): (_retreat_done, 100),
     ("safe_retreat", "timeout"): (_retreat_busy, 400),
