@@ -17,7 +17,8 @@ began), ``timeout``.
 
     ``speed_mps`` [m/s], ``hold_s`` [s]: the stillness test, once the object has been seen
     moving faster than ``moved_mps`` [m/s] (brought in by the human), or after it has been
-    still for ``still_long_s`` [s] without moving; the estimate at the end goes to the
+    still for ``still_long_s`` [s] without moving (not after a grasp retry: then the object
+    must be brought in again, as a person presenting it does); the estimate at the end goes to the
     blackboard as ``estimate``. A grasp point farther than ``max_reach_m`` [m] from the
     shoulder is never still enough: the object is out of reach (a person who withdrew it),
     and Track waits for it to come back (until its timeout).
@@ -61,6 +62,9 @@ began), ``timeout``.
         v = self.monitor.filtered_speed_mps
         if np.isfinite(v) and v > self.moved_mps:
             self._moved = True
+        # after a grasp on nothing only a presentation counts (brought in, then still): an
+        # object held still where the person took it back is not offered again
+        still_long = still_long and not ctx.blackboard.get("grasp_retries")
         if ((still and self._moved) or still_long) and (
                 reach_distance_m(est.p_base_grasp_m) <= self.max_reach_m):
             ctx.blackboard["estimate"] = est

@@ -319,3 +319,20 @@ def test_take_load_does_not_carry_off_an_object_pressed_against_a_holding_hand()
 
     rec, _, _ = run_state("take_load", pressing, 600)
     assert rec.outcome == "timeout"
+
+
+def test_after_a_retry_track_waits_for_the_object_to_be_presented_again():
+    """After a grasp on nothing, an object held still (where the person took it back) is not
+    reached for again: Track times out; brought in and held still, it ends Track."""
+    def held_still(io, ctx, t):
+        ctx.blackboard["grasp_retries"] = 1
+        io.latest, io.last_seen_s = estimate(t), t
+
+    def presented(io, ctx, t):
+        ctx.blackboard["grasp_retries"] = 1
+        _still(io, ctx, t)
+
+    rec, _, _ = run_state("track", held_still, 1100)
+    assert rec.outcome == "timeout"
+    rec, _, _ = run_state("track", presented, 150)
+    assert rec.outcome == "still"
