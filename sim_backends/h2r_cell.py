@@ -20,7 +20,7 @@ clock and the step guard are :class:`~.clock.SteppedCell`'s.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -205,13 +205,49 @@ class H2RCell(SteppedCell):
         self.human_uid = self.human.spawn(self.assets.human_urdf[c.object_name],
                                           self.object_uid, (self.floor_uid, self.pedestal_uid))
         self._truth = H2RTruth(self)
-        # fix the sign of the human's force sense with one step, then undo the step
-        p.stepSimulation(physicsClientId=cid)
-        self.human.calibrate_grip_sign()
-        self.human.reset_to_start()
+        self._settle()
         if c.reality is not None and c.arm_mode == "torque":
             # the UR3 senses joint torque from its motor currents: friction is not taken off
             attach_arm_reality(receiver, c.reality, friction="ur3", sensor="motor")
+        receiver.reset_joints(np.asarray(c.q0_rad))
+        self._arm_ids = arm_ids
+        self._snapshot = (p.saveState(physicsClientId=cid)
+                          if c.arm_mode == "position" and c.reality is None else None)
+
+    def _settle(self) -> None:
+        """Fix the sign of the human's force sense with one step, then undo the step."""
+        p.stepSimulation(physicsClientId=self.cid)
+        self.human.calibrate_grip_sign()
+        self.human.reset_to_start()
+
+    def restart(self, T_base_obj_present: np.ndarray, seed: int) -> None:
+        """Start again at time 0 without reloading anything (learning environments): the
+        physics state saved after the build is restored, the arm is back at ``q0_rad`` with
+        its motors off and the hand open, and a new human (``seed``) presents the object at
+        ``T_base_obj_present``. The result equals a cell built with that pose and seed (the
+        camera's noise stream excepted). For a ``position``-mode arm without a reality draw."""
+        self._check_open()
+        c = self.cfg
+        if self._snapshot is None:
+            raise BackendError("restart() is for position-mode cells without a reality draw")
+        self.cfg = c = replace(c, T_base_obj_present=tuple(map(tuple, np.asarray(
+            T_base_obj_present, dtype=float))), seed=int(seed))
+        cid = self.cid
+        p.restoreState(stateId=self._snapshot, physicsClientId=cid)
+        self._clock.n = 0
+        receiver = self._robots[ROBOT_NAME]
+        p.setJointMotorControlArray(self.robot_uid, self._arm_ids, p.VELOCITY_CONTROL,
+                                    forces=[0.0] * len(self._arm_ids), physicsClientId=cid)
+        receiver.reset_joints(np.asarray(c.q0_rad))
+        self.hand.reset(np.array(HAND_OPEN_RAD))
+        self.hand.open()
+        human = SimulatedHuman(client=cid, cfg=c.human, spec=self.spec,
+                               T_world_obj=self.T_world_base @ np.asarray(c.T_base_obj_present),
+                               rng=np.random.default_rng(c.seed), dt_s=self.dt_s,
+                               gravity_mps2=c.gravity_mps2)
+        human.take_over(self.human)
+        self.human = human
+        self._settle()
         receiver.reset_joints(np.asarray(c.q0_rad))
 
     # -- Backend (t_s, dt_s, n_steps, clock: SteppedCell) ---------------------------------

@@ -205,11 +205,37 @@ class SimulatedHuman:
         uid = p.loadURDF(str(hand_urdf), T0[:3, 3].tolist(), q0, physicsClientId=cid)
         if uid < 0:
             raise BackendError(f"pybullet could not load {hand_urdf}")
-        self.hand_uid = uid
-        self._object_uid = object_uid
         p.changeDynamics(uid, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=cid)
         for other in (object_uid, *no_collision_with):
             p.setCollisionFilterPair(uid, other, -1, -1, 0, physicsClientId=cid)
+        self._hold(uid, object_uid)
+        return uid
+
+    def take_over(self, other: SimulatedHuman) -> int:
+        """Take over the hand and the object of ``other`` (spawned earlier in the same client):
+        its constraints are removed, this human's drive and grip hold them from this human's
+        start pose (a cell restarting an episode without reloading bodies). Returns the hand's
+        body id."""
+        if self.hand_uid is not None:
+            raise BackendError("the human is already spawned")
+        if other.hand_uid is None or other._object_uid is None:
+            raise BackendError("the human to take over was never spawned")
+        for c in (other._drive_cid, other._grip_cid):
+            if c is not None:
+                p.removeConstraint(c, physicsClientId=self._cid)
+        other._drive_cid = other._grip_cid = None
+        uid = other.hand_uid
+        self._hold(uid, other._object_uid)
+        self.reset_to_start()
+        return uid
+
+    def _hold(self, uid: int, object_uid: int) -> None:
+        """Its drive (hand ``uid`` pinned to the start pose) and its grip on ``object_uid``."""
+        cid = self._cid
+        T0 = self.desired_pose(0.0)
+        q0 = quat_from_R(T0[:3, :3])
+        self.hand_uid = uid
+        self._object_uid = object_uid
         self._drive_cid = p.createConstraint(
             uid, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
             T0[:3, 3].tolist(), childFrameOrientation=q0, physicsClientId=cid,
@@ -220,7 +246,6 @@ class SimulatedHuman:
             [0, 0, 0], physicsClientId=cid,
         )
         p.changeConstraint(self._grip_cid, maxForce=self.cfg.grip_force_N, physicsClientId=cid)
-        return uid
 
     def grip_force_N(self) -> np.ndarray:
         """The force its grip applies to the object at the last physics step, world frame

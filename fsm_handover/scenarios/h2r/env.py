@@ -18,6 +18,21 @@
   point touching the object); ``max_steps`` truncates.
 
 The object is presented in the original spawn region with a seeded roll in ``tilt_deg``.
+
+**Reset.** The pybullet cell is built once; each later ``reset`` restarts it
+(:meth:`~fsm_handover.sim_backends.h2r_cell.H2RCell.restart`: the physics state saved after
+the build is restored, the arm teleported home, the human re-placed at the new presentation
+pose), which gives the observation a freshly built cell gives for the same seed
+(``cheap_reset=False`` rebuilds the cell every episode instead).
+
+**For learning** (:class:`NormalizedReachAction`, used by ``scripts/train_ppo.py``): the
+policy's action ``a`` in ``[-1, 1]^6`` is mapped affinely to the environment's action, the
+desired joint positions ``q_des = q + delta_rad * clip(a, -1, 1)`` around the current joint
+positions ``q`` (the first six entries of the observation), ``delta_rad`` =
+:data:`ACTION_DELTA_RAD` per 8 ms step (2.5 rad/s at most). The observation and reward are
+the paper's; the trainer normalises observations with running statistics (stable-baselines3
+``VecNormalize``), which the exported policy carries with it. The state, action and reward
+above are unchanged: the environment still receives desired joint positions.
 """
 
 from __future__ import annotations
@@ -31,6 +46,7 @@ import numpy as np
 from fsm_handover.errors import ConfigError
 
 DISTANCE_THRESHOLD_M = 0.09
+ACTION_DELTA_RAD = 0.02
 
 
 @dataclass(frozen=True)
@@ -93,7 +109,7 @@ class HandoverReachEnv(gym.Env):
     def __init__(self, object_name: str = "bottle", tilt_deg: float | None = None,
                  max_steps: int = 250, control_hz: float = 125.0,
                  weights: RewardWeights = RewardWeights(),
-                 q_home_rad: tuple[float, ...] | None = None) -> None:
+                 q_home_rad: tuple[float, ...] | None = None, cheap_reset: bool = True) -> None:
         from fsm_handover.scenarios.h2r.schema import H2R_Q_HOME_RAD, SpawnCfg
 
         super().__init__()
@@ -101,6 +117,7 @@ class HandoverReachEnv(gym.Env):
         self.tilt_deg = tilt_deg
         self.max_steps = int(max_steps)
         self.weights = weights
+        self.cheap_reset = bool(cheap_reset)
         self.spawn = SpawnCfg()
         self.q_home = np.array(q_home_rad if q_home_rad is not None
                                else H2R_Q_HOME_RAD, dtype=float)
@@ -115,12 +132,12 @@ class HandoverReachEnv(gym.Env):
         self.observation_space = gym.spaces.Box(lo, hi, dtype=np.float32)
         self._cell = None
         self._steps = 0
+        self.last_obs: np.ndarray | None = None
 
     # ------------------------------------------------------------------ helpers
-    def _make_cell(self, seed: int):
+    def _presentation(self, seed: int) -> np.ndarray:
+        """The presentation pose ``T_base_obj`` (4, 4) drawn from ``seed``."""
         from fsm_handover.scenarios.h2r.presentation import presentation_pose
-        from fsm_handover.sim_backends.h2r_cell import H2RCell, H2RCellConfig
-        from fsm_handover.sim_backends.human import HumanConfig
 
         rng = np.random.default_rng([seed, 7])
         s = self.spawn
@@ -128,7 +145,13 @@ class HandoverReachEnv(gym.Env):
         th = math.radians(rng.uniform(*s.theta_deg))
         rho = rng.uniform(*s.rho_m)
         tilt = rng.uniform(0.0, 90.0) if self.tilt_deg is None else float(self.tilt_deg)
-        T = presentation_pose(phi, th, rho, math.radians(tilt), s.origin_z_m)
+        return presentation_pose(phi, th, rho, math.radians(tilt), s.origin_z_m)
+
+    def _make_cell(self, seed: int):
+        from fsm_handover.sim_backends.h2r_cell import H2RCell, H2RCellConfig
+        from fsm_handover.sim_backends.human import HumanConfig
+
+        T = self._presentation(seed)
         cfg = H2RCellConfig(
             object_name=self.object_name, T_base_obj_present=tuple(map(tuple, T)),
             q0_rad=tuple(self.q_home), arm_mode="position", seed=int(seed),
@@ -136,7 +159,6 @@ class HandoverReachEnv(gym.Env):
                               tremor_amplitude_m=0.0, release_pull_N=1e6, release_fraction=0.0),
         )
         return H2RCell(cfg)
-
     def _obs(self) -> tuple[np.ndarray, dict[str, Any]]:
         from fsm_handover.frames import quat_from_R
 
@@ -153,12 +175,16 @@ class HandoverReachEnv(gym.Env):
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        if self._cell is not None:
-            self._cell.close()
         s = int(self.np_random.integers(0, 2**31 - 1))
-        self._cell = self._make_cell(s)
+        if self._cell is not None and self.cheap_reset:
+            self._cell.restart(self._presentation(s), s)
+        else:
+            if self._cell is not None:
+                self._cell.close()
+            self._cell = self._make_cell(s)
         self._steps = 0
         obs, info = self._obs()
+        self.last_obs = obs
         return obs, {"seed": s}
 
     def step(self, action):
@@ -171,6 +197,7 @@ class HandoverReachEnv(gym.Env):
             cell.step()
         self._steps += 1
         obs, extra = self._obs()
+        self.last_obs = obs
         tac = extra["tactile"]
         T_obj = extra["T_base_obj"]
         T_grip = cell.truth.T_base_grip()
@@ -188,3 +215,27 @@ class HandoverReachEnv(gym.Env):
         if self._cell is not None:
             self._cell.close()
             self._cell = None
+
+
+class NormalizedReachAction(gym.ActionWrapper):
+    """The policy's action ``a`` in ``[-1, 1]^6`` as desired joint positions
+    ``q + delta_rad * clip(a, -1, 1)`` around the current joint positions ``q`` (see the
+    module docstring); the wrapped environment is a :class:`HandoverReachEnv`."""
+
+    def __init__(self, env: HandoverReachEnv, delta_rad: float = ACTION_DELTA_RAD) -> None:
+        super().__init__(env)
+        if not delta_rad > 0:
+            raise ConfigError(f"delta_rad must be > 0, got {delta_rad!r}")
+        self.delta_rad = float(delta_rad)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+
+    def action(self, action):
+        return to_joint_targets(self.env.unwrapped.last_obs, action, self.delta_rad)
+
+
+def to_joint_targets(obs: np.ndarray, action: np.ndarray,
+                     delta_rad: float = ACTION_DELTA_RAD) -> np.ndarray:
+    """Desired joint positions [rad] (6,) from a normalised action in ``[-1, 1]^6`` and the
+    observation (its first six entries are the joint positions) (see the module docstring)."""
+    a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+    return np.asarray(obs, dtype=float)[:6] + float(delta_rad) * a
