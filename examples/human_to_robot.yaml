@@ -28,7 +28,7 @@ perception:
   detector:
     name: h2r_color     # h2r_color (camera only: boxes and class from the image) | oracle
 controllers:
-  reach: qp             # qp | policy (policy_path: a stable-baselines3 PPO zip)
+  reach: qp             # qp | policy (policy_path: .npz or SB3 .zip; empty: the shipped PPO)
   margin_m: 0.03
 # The world is not the robots' model: joint friction, link and payload mass errors, noisy and
 # biased torque sensors, encoders, a tick of latency, camera intrinsics and hand-eye errors

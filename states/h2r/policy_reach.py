@@ -17,8 +17,9 @@ It plugs into the receiver machine in place of :class:`~.reach.Reach`
   ``stall_s`` of simulation time (``reach_fault`` on the blackboard says which);
 - ``timeout``: the state's timeout.
 
-:func:`load_policy` reads a stable-baselines3 PPO ``.zip`` (the ``rl`` extra, imported only
-when a policy is loaded).
+:func:`load_policy` reads a numpy ``.npz`` (the shipped PPO actor, default install; see
+:mod:`fsm_handover.scenarios.h2r.numpy_policy`) or a stable-baselines3 PPO ``.zip`` (the ``rl``
+extra, imported only when such a policy is loaded).
 """
 
 from __future__ import annotations
@@ -46,29 +47,75 @@ Policy = Callable[[np.ndarray], np.ndarray]
 """A reach policy: observation (22,) float32 -> desired joint positions [rad] (6,)."""
 
 
-def load_policy(path: str) -> Policy:
-    """A trained policy as ``obs -> action``: a stable-baselines3 PPO ``.zip`` (``rl`` extra).
+SHIPPED_POLICY = "ppo_reach.npz"
+POLICY_KEY = "controllers.policy_path"
 
-    Raises :class:`~fsm_handover.errors.ConfigError` (key ``control.policy_path``) when the
-    file does not exist or stable-baselines3 is not installed.
+
+def load_policy(path: str | None = None, obs_size: int = OBSERVATION_SIZE) -> Policy:
+    """A trained policy as ``obs -> desired joint positions``.
+
+    ``path``: a numpy ``.npz`` (:class:`~fsm_handover.scenarios.h2r.numpy_policy.NumpyPolicy`,
+    default install) or a stable-baselines3 PPO ``.zip`` (the ``rl``/``learn`` extra; a
+    ``vecnormalize.pkl`` beside it normalises the observation, and a policy acting in
+    ``[-1, 1]^6`` is mapped as :class:`~fsm_handover.scenarios.h2r.env.NormalizedReachAction`
+    does); empty or ``None``: the shipped :data:`SHIPPED_POLICY`.
+
+    Raises :class:`~fsm_handover.errors.ConfigError` (key ``controllers.policy_path``, naming
+    the file) when the file does not exist, cannot be read, takes an observation of another
+    size than ``obs_size`` or returns another number of joints than 6, or when a ``.zip``
+    needs stable-baselines3 and it is not installed.
     """
-    if not path or not Path(path).is_file():
-        raise ConfigError(f"policy file not found: {path!r}", key="control.policy_path")
+    if not path:
+        from fsm_handover.models import path as model_path
+
+        path = str(model_path(SHIPPED_POLICY))
+    if not Path(path).is_file():
+        raise ConfigError(f"policy file not found: {path!r}", key=POLICY_KEY)
+    if Path(path).suffix == ".npz":
+        from fsm_handover.scenarios.h2r.numpy_policy import NumpyPolicy
+
+        pol = NumpyPolicy(path, key=POLICY_KEY)
+        n_in, n_out = pol.obs_size, pol.act_size
+        act: Policy = pol
+    else:
+        act, n_in, n_out = _load_sb3(path)
+    if n_in != obs_size or n_out != N_ARM_JOINTS:
+        raise ConfigError(
+            f"{path}: the policy takes an observation of {n_in} and returns {n_out} values; "
+            f"the reach environment's observation has {obs_size} and its action "
+            f"{N_ARM_JOINTS} joint positions", key=POLICY_KEY)
+    return act
+
+
+def _load_sb3(path: str) -> tuple[Policy, int, int]:
     try:
         from stable_baselines3 import PPO
     except ImportError as exc:
         raise ConfigError(
-            "a PPO policy needs stable-baselines3, which is not installed: "
-            "pip install 'fsm-handover[rl]' (or choose control.reach_controller: qp)",
-            key="control.policy_path",
+            f"{path}: a stable-baselines3 policy needs stable-baselines3, which is not "
+            "installed: pip install 'fsm-handover[rl]' (or use a .npz policy, or "
+            "controllers.reach: qp)", key=POLICY_KEY,
         ) from exc
+    from fsm_handover.scenarios.h2r.env import to_joint_targets
+
     model = PPO.load(path, device="cpu")
+    stats = Path(path).with_name("vecnormalize.pkl")
+    vecnorm = None
+    if stats.is_file():
+        import pickle
+
+        with stats.open("rb") as fh:
+            vecnorm = pickle.load(fh)
+    lo, hi = model.action_space.low, model.action_space.high
+    normalised = bool(np.all(lo == -1.0) and np.all(hi == 1.0))
 
     def act(obs: np.ndarray) -> np.ndarray:
-        a, _ = model.predict(obs, deterministic=True)
-        return np.asarray(a, dtype=float)
+        x = obs if vecnorm is None else vecnorm.normalize_obs(obs)
+        a, _ = model.predict(x, deterministic=True)
+        a = np.asarray(a, dtype=float)
+        return to_joint_targets(obs, a) if normalised else a
 
-    return act
+    return act, int(model.observation_space.shape[0]), int(model.action_space.shape[0])
 
 
 def policy_observation(io: ReceiverIO, est: ObjectEstimate | None = None) -> np.ndarray:
@@ -161,7 +208,7 @@ class PolicyReach(H2RState):
             if q_des.shape != (N_ARM_JOINTS,):
                 raise ConfigError(
                     f"the reach policy must return {N_ARM_JOINTS} joint positions, "
-                    f"got shape {q_des.shape}", key="control.policy_path")
+                    f"got shape {q_des.shape}", key=POLICY_KEY)
             if not np.all(np.isfinite(q_des)):
                 ctx.blackboard["reach_fault"] = f"policy action not finite: {q_des.tolist()}"
                 return "unreachable"

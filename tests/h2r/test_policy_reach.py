@@ -217,10 +217,11 @@ def test_wrong_action_shape_is_a_config_error():
 
 
 def test_load_policy_refuses_a_missing_file(tmp_path):
-    """A policy path that is not a file is a ConfigError on key control.policy_path."""
-    with pytest.raises(ConfigError, match="policy file not found") as e:
-        load_policy(str(tmp_path / "nope.zip"))
-    assert e.value.key == "control.policy_path"
+    """A policy path that is not a file is a ConfigError on key controllers.policy_path."""
+    for name in ("nope.zip", "nope.npz"):
+        with pytest.raises(ConfigError, match=f"policy file not found.*{name}") as e:
+            load_policy(str(tmp_path / name))
+        assert e.value.key == "controllers.policy_path"
 
 
 def test_load_policy_without_stable_baselines3_is_a_clear_config_error(tmp_path, monkeypatch):

@@ -96,7 +96,8 @@ class H2RControllersCfg:
     margin_m: float = spec(0.03, lo=0.0, hi=0.2, doc="kept from the human hand")
     compliant_scale: float = spec(0.25, lo=0.01, hi=1.0)
     reach: Literal["qp", "policy"] = spec("qp", doc="the reach: model-based QP or a policy")
-    policy_path: str = spec("", doc="a stable-baselines3 PPO zip (reach: policy)")
+    policy_path: str = spec("", doc="reach: policy: a numpy .npz or stable-baselines3 .zip "
+                                     "policy; empty: the shipped PPO policy")
 
 
 @dataclass(frozen=True)
