@@ -139,7 +139,7 @@ def main() -> None:
         meta = {"steps": str(model.num_timesteps), "seed": str(args.seed), "tilt": args.tilt,
                 "object": args.object, "envs": str(args.envs), "wall_s": f"{wall_s:.0f}",
                 "weights": json.dumps({"w_d": args.w_d, "w_o": args.w_o, "w_c": args.w_c}),
-                "max_steps": str(args.max_steps), "delta_rad": str(ACTION_DELTA_RAD)}
+                "max_steps": str(args.max_steps), "delta_rad": json.dumps(ACTION_DELTA_RAD)}
         export_sb3(model, venv, out / "ppo_reach.npz", ACTION_DELTA_RAD, meta)
         (out / "run.json").write_text(json.dumps(meta, indent=1))
         print(f"saved {out}/model.zip, ppo_reach.npz, curve.png at {model.num_timesteps} "

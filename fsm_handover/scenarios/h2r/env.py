@@ -29,7 +29,8 @@ pose), which gives the observation a freshly built cell gives for the same seed
 policy's action ``a`` in ``[-1, 1]^6`` is mapped affinely to the environment's action, the
 desired joint positions ``q_des = q + delta_rad * clip(a, -1, 1)`` around the current joint
 positions ``q`` (the first six entries of the observation), ``delta_rad`` =
-:data:`ACTION_DELTA_RAD` per 8 ms step (2.5 rad/s at most). The observation and reward are
+:data:`ACTION_DELTA_RAD` per 8 ms step (per joint: 0.01 rad for the shoulder, 0.015 rad for
+the elbow and the wrist). The observation and reward are
 the paper's; the trainer normalises observations with running statistics (stable-baselines3
 ``VecNormalize``), which the exported policy carries with it. The state, action and reward
 above are unchanged: the environment still receives desired joint positions.
@@ -46,7 +47,11 @@ import numpy as np
 from fsm_handover.errors import ConfigError
 
 DISTANCE_THRESHOLD_M = 0.09
-ACTION_DELTA_RAD = 0.02
+ACTION_DELTA_RAD = (0.01, 0.01, 0.015, 0.015, 0.015, 0.015)
+"""The largest joint step of one normalised action [rad] per 8 ms step (1.25 rad/s for the
+shoulder joints, 1.9 rad/s for the elbow and the wrist): a min-jerk joint motion of one step
+(``PolicyReach``) peaks at 1.875 times that, below the UR3's reflex (1.25 x its rated
+2.16 / 3.15 / 3.2 rad/s)."""
 
 
 @dataclass(frozen=True)
@@ -222,11 +227,13 @@ class NormalizedReachAction(gym.ActionWrapper):
     ``q + delta_rad * clip(a, -1, 1)`` around the current joint positions ``q`` (see the
     module docstring); the wrapped environment is a :class:`HandoverReachEnv`."""
 
-    def __init__(self, env: HandoverReachEnv, delta_rad: float = ACTION_DELTA_RAD) -> None:
+    def __init__(self, env: HandoverReachEnv,
+                 delta_rad: float | tuple[float, ...] = ACTION_DELTA_RAD) -> None:
         super().__init__(env)
-        if not delta_rad > 0:
+        d = np.broadcast_to(np.asarray(delta_rad, dtype=float), (6,)).copy()
+        if not np.all(d > 0):
             raise ConfigError(f"delta_rad must be > 0, got {delta_rad!r}")
-        self.delta_rad = float(delta_rad)
+        self.delta_rad = d
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
 
     def action(self, action):
@@ -234,8 +241,8 @@ class NormalizedReachAction(gym.ActionWrapper):
 
 
 def to_joint_targets(obs: np.ndarray, action: np.ndarray,
-                     delta_rad: float = ACTION_DELTA_RAD) -> np.ndarray:
+                     delta_rad: float | tuple[float, ...] = ACTION_DELTA_RAD) -> np.ndarray:
     """Desired joint positions [rad] (6,) from a normalised action in ``[-1, 1]^6`` and the
     observation (its first six entries are the joint positions) (see the module docstring)."""
     a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
-    return np.asarray(obs, dtype=float)[:6] + float(delta_rad) * a
+    return np.asarray(obs, dtype=float)[:6] + np.asarray(delta_rad, dtype=float) * a

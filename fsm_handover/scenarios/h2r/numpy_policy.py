@@ -6,7 +6,7 @@ The ``.npz`` holds a multilayer perceptron and what surrounds it at training tim
   (stable-baselines3 ``VecNormalize``): ``x = clip((obs - mean) / sqrt(var + eps), +-clip)``;
 - ``W0, b0, W1, b1, ...``: the layers, ``h = tanh(W h + b)`` for all but the last, which is
   linear: its output is the mean of the Gaussian policy (the deterministic action);
-- ``delta_rad``: the action mapping of
+- ``delta_rad`` (scalar or per joint, 6): the action mapping of
   :class:`~fsm_handover.scenarios.h2r.env.NormalizedReachAction`: the desired joint positions
   are ``obs[:6] + delta_rad * clip(mean, -1, 1)`` [rad].
 
@@ -56,7 +56,7 @@ class NumpyPolicy:
         self.obs_mean = np.asarray(data["obs_mean"], float)
         self.obs_std = np.sqrt(np.asarray(data["obs_var"], float) + float(data["obs_eps"]))
         self.obs_clip = float(data["obs_clip"])
-        self.delta_rad = float(data["delta_rad"])
+        self.delta_rad = np.broadcast_to(np.asarray(data["delta_rad"], float), (6,)).copy()
         self.obs_size = int(self.layers[0][0].shape[1])
         self.act_size = int(self.layers[-1][0].shape[0])
         if self.obs_mean.shape != (self.obs_size,) or self.obs_std.shape != (self.obs_size,):
@@ -78,7 +78,7 @@ class NumpyPolicy:
         return np.asarray(obs, float)[:6] + self.delta_rad * a
 
 
-def export_sb3(model: Any, vecnorm: Any, path: str | Path, delta_rad: float,
+def export_sb3(model: Any, vecnorm: Any, path: str | Path, delta_rad: Any,
                meta: dict[str, str] | None = None) -> Path:
     """Write the actor of a stable-baselines3 PPO ``MlpPolicy`` (tanh layers) and the
     observation statistics of its ``VecNormalize`` as an ``.npz`` (the module docstring)."""
@@ -93,7 +93,7 @@ def export_sb3(model: Any, vecnorm: Any, path: str | Path, delta_rad: float,
     arrays.update(obs_mean=np.asarray(rms.mean, np.float64),
                   obs_var=np.asarray(rms.var, np.float64),
                   obs_clip=np.float64(vecnorm.clip_obs), obs_eps=np.float64(vecnorm.epsilon),
-                  delta_rad=np.float64(delta_rad), format=np.array(FORMAT))
+                  delta_rad=np.asarray(delta_rad, np.float64), format=np.array(FORMAT))
     for k, v in (meta or {}).items():
         arrays[f"meta_{k}"] = np.array(str(v))
     out = Path(path)
