@@ -42,16 +42,19 @@ def plot_curve(csv_path: Path, png_path: Path, window: int = 200) -> None:
     steps = np.array([int(r["steps"]) for r in rows])
     ret = np.array([float(r["return"]) for r in rows])
     succ = np.array([float(r["success"]) for r in rows])
-    w = max(1, min(window, len(rows) // 5 or 1))
+    length = np.array([float(r["length"]) for r in rows])
+    w = max(1, min(window, len(rows) // 10 or 1))
     k = np.ones(w) / w
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
     a1.plot(steps, ret, ".", ms=1, alpha=0.2, color="0.6")
     a1.plot(steps[w - 1:], np.convolve(ret, k, "valid"), color="C0")
     a1.set_ylabel("episode return")
     a2.plot(steps[w - 1:], 100 * np.convolve(succ, k, "valid"), color="C2")
     a2.set_ylabel(f"success [%] ({w}-episode mean)")
-    a2.set_xlabel("environment steps")
     a2.set_ylim(0, 100)
+    a3.plot(steps[w - 1:], np.convolve(length, k, "valid"), color="C3")
+    a3.set_ylabel("episode length [steps]")
+    a3.set_xlabel("environment steps")
     a1.set_title("PPO reach, HandoverReachEnv (bottle, random tilt)")
     fig.tight_layout()
     fig.savefig(png_path, dpi=110)
@@ -69,6 +72,7 @@ def main() -> None:
     ap.add_argument("--w-o", type=float, default=0.5)
     ap.add_argument("--w-c", type=float, default=-1.0)
     ap.add_argument("--max-steps", type=int, default=250)
+    ap.add_argument("--n-steps", type=int, default=1024, help="PPO rollout length per env")
     ap.add_argument("--out-dir", default="runs/ppo")
     ap.add_argument("--save-every", type=int, default=50_000,
                     help="write the model, the numpy actor and the curve every so many steps")
@@ -127,8 +131,8 @@ def main() -> None:
         def _on_training_end(self) -> None:
             self.f.close()
 
-    model = PPO("MlpPolicy", venv, verbose=1, seed=args.seed, n_steps=1024, batch_size=256,
-                device="cpu")
+    model = PPO("MlpPolicy", venv, verbose=1, seed=args.seed, n_steps=args.n_steps,
+                batch_size=256, device="cpu")
     t0 = time.monotonic()
 
     def save() -> None:
@@ -139,7 +143,8 @@ def main() -> None:
         meta = {"steps": str(model.num_timesteps), "seed": str(args.seed), "tilt": args.tilt,
                 "object": args.object, "envs": str(args.envs), "wall_s": f"{wall_s:.0f}",
                 "weights": json.dumps({"w_d": args.w_d, "w_o": args.w_o, "w_c": args.w_c}),
-                "max_steps": str(args.max_steps), "delta_rad": json.dumps(ACTION_DELTA_RAD)}
+                "max_steps": str(args.max_steps), "n_steps": str(args.n_steps),
+                "delta_rad": json.dumps(ACTION_DELTA_RAD)}
         export_sb3(model, venv, out / "ppo_reach.npz", ACTION_DELTA_RAD, meta)
         (out / "run.json").write_text(json.dumps(meta, indent=1))
         print(f"saved {out}/model.zip, ppo_reach.npz, curve.png at {model.num_timesteps} "
