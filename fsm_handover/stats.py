@@ -21,7 +21,9 @@ def wilson_interval(
     denom = 1.0 + z2 / trials
     centre = (p + z2 / (2 * trials)) / denom
     half = z * math.sqrt(p * (1 - p) / trials + z2 / (4 * trials * trials)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    # the bounds are exactly 0 / 1 at 0 / n successes (rounding would leave 1 - 1e-16 < p)
+    return (0.0 if successes == 0 else max(0.0, centre - half),
+            1.0 if successes == trials else min(1.0, centre + half))
 
 
 def median_p95(values: Sequence[float]) -> dict[str, float | None]:

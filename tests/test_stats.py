@@ -29,3 +29,14 @@ def test_median_p95_and_max():
     assert median_p95([1.0, 2.0, 3.0, 4.0, 5.0]) == {"median": 3.0, "p95": 4.8}
     assert median_max([3.0, None, 1.0]) == {"median": 2.0, "max": 3.0}
     assert median_p95([]) == {"median": None, "p95": None}
+
+
+def test_wilson_bounds_are_exact_at_all_or_none():
+    """At n of n successes the upper bound is exactly 1 (not 1 - 1e-16 below the rate, which
+    made the campaign report's error bars negative), at 0 of n the lower bound exactly 0."""
+    from fsm_handover.stats import wilson_interval
+
+    for n in (1, 7, 10, 100):
+        assert wilson_interval(n, n)[1] == 1.0
+        assert wilson_interval(0, n)[0] == 0.0
+        assert wilson_interval(n, n)[0] < 1.0
