@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from fsm_handover.errors import ConfigError
+from fsm_handover.models import path as model_path
 from fsm_handover.scenarios.h2r.numpy_policy import NumpyPolicy
-from fsm_handover.states.h2r.policy_reach import load_policy
+from fsm_handover.states.h2r.policy_reach import SHIPPED_POLICY, load_policy
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "human_to_robot.yaml"
@@ -72,6 +73,19 @@ def test_broken_npz_is_refused(tmp_path):
     np.savez(part, W0=np.zeros((6, 22)), b0=np.zeros(6))
     with pytest.raises(ConfigError, match=r"part.npz: policy .npz lacks \['obs_mean'"):
         load_policy(str(part))
+
+
+def test_the_shipped_policy_loads_without_torch():
+    """controllers.policy_path empty: the shipped policy, 22 -> 6 joint targets near the
+    current joints, and loading it imported no torch."""
+    assert model_path(SHIPPED_POLICY).is_file()
+    code = ("import sys, numpy as np\n"
+            "from fsm_handover.states.h2r.policy_reach import load_policy\n"
+            "q = load_policy('')(np.zeros(22, np.float32))\n"
+            "assert q.shape == (6,) and np.all(np.abs(q) <= 0.0200001), q\n"
+            "assert 'torch' not in sys.modules\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
 
 
 def cli_run(*sets: str) -> subprocess.CompletedProcess:
