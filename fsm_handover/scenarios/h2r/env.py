@@ -50,8 +50,10 @@ DISTANCE_THRESHOLD_M = 0.09
 ACTION_DELTA_RAD = (0.01, 0.01, 0.015, 0.015, 0.015, 0.015)
 """The largest joint step of one normalised action [rad] per 8 ms step (1.25 rad/s for the
 shoulder joints, 1.9 rad/s for the elbow and the wrist): a min-jerk joint motion of one step
-(``PolicyReach``) peaks at 1.875 times that, below the UR3's reflex (1.25 x its rated
-2.16 / 3.15 / 3.2 rad/s)."""
+(``PolicyReach``) peaks at 1.875 times that in the reference, below the UR3's reflex
+(1.25 x its rated 2.16 / 3.15 / 3.2 rad/s) -- but the measured joint overshoots the reference:
+the shipped policy's saturated, alternating steps trip the reflex of the elbow and wrist 1
+(about 4.0 rad/s, see ``fsm_handover/models/ppo_reach.md``)."""
 
 
 @dataclass(frozen=True)
