@@ -28,7 +28,7 @@ perception:
   detector:
     name: h2r_color     # h2r_color (camera only: boxes and class from the image) | oracle
 controllers:
-  reach: qp             # qp | policy (policy_path: a stable-baselines3 PPO zip)
+  reach: qp             # qp | policy (policy_path: .npz or SB3 .zip; empty: the shipped PPO)
   margin_m: 0.03
   # the UR3 reads joint torque from motor currents: take its stated friction of the commanded
   # motion off them (false under reality.profile=ideal, which has no friction to take off)
