@@ -69,5 +69,9 @@ def build_receiver_machine(params: Mapping[str, Mapping[str, Any]] | None = None
         SafeRetreat(**p.get("safe_retreat", {})),
         SafeHold(**p.get("safe_hold", {})),
     ]
-    return StateMachine(states, TRANSITIONS, initial="detect", final=("done", "failed"),
+    reach = states[2]
+    # a reach that does not watch the object (a policy) has no ``moved`` edge
+    table = {k: v for k, v in TRANSITIONS.items()
+             if k[0] != "reach" or k[1] in (*reach.outcomes, "timeout")}
+    return StateMachine(states, table, initial="detect", final=("done", "failed"),
                         name="receiver", max_chain=max_chain)

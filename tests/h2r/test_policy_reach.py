@@ -85,7 +85,7 @@ def run_reach(setup, *, policy=None, est=EST, steps=1000, **kwargs):
 
 
 def _moves_then(calls, n_moves):
-    return ["perception_False", "zero_load"] + ["move_joints"] * n_moves
+    return ["perception_False", "class_bottle", "zero_load"] + ["move_joints"] * n_moves
 
 
 def test_outcomes_are_the_reach_edges_of_the_table():
@@ -138,7 +138,7 @@ def test_wrong_contact_on_an_arm_touch():
 
     rec, io, _, pol, calls = run_reach(setup)
     assert rec.outcome == "wrong_contact"
-    assert calls == ["perception_False", "zero_load"]
+    assert calls == ["perception_False", "class_bottle", "zero_load"]
     assert pol.seen == []
 
 
@@ -162,7 +162,7 @@ def test_unreachable_when_the_grasp_point_is_out_of_reach():
     far = estimate(0.0, (0.0, -0.9, 0.1))
     rec, io, ctx, pol, calls = run_reach(lambda io, t: None, est=far)
     assert (rec.outcome, rec.t_s) == ("unreachable", 0.0)
-    assert calls == ["perception_False", "zero_load"]
+    assert calls == ["perception_False", "class_bottle", "zero_load"]
     assert pol.seen == []
     assert "outside [0.12, 0.62] m" in ctx.blackboard["reach_fault"]
 
