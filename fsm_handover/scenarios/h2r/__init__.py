@@ -18,7 +18,9 @@ is :meth:`H2REpisode.finish`:
 - ``robot_dropped``: the robot pulled or pushed the object out of the person's hand (the
   person let go on the pull it felt) and the object is not in the robot's hand: a drop of
   the robot's doing;
-- otherwise the machine's failure (``lost_track``, ``unreachable``, ``timeout_<state>``, ...),
+- otherwise the machine's failure (``lost_track``, ``unreachable``, ``tug``: the retract felt
+  someone still hold the object and the robot held it, compliant, instead of pulling on;
+  ``timeout_<state>``, ...),
   ``episode_timeout`` when the machine had not ended, ``fault`` when a state raised.
 """
 
@@ -41,7 +43,7 @@ PAPER_SUCCESS = {"0": 0.81, "30": 0.77, "60": 0.54, "90": 0.0, "random": 0.63}
 GRIP_LINKS = ("palm_link", "grip_pad")
 ARM_LINKS = ("forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
 OUTCOMES = ("success", "wrong_contact", "miss", "human_let_go_early", "human_kept",
-            "robot_dropped",
+            "robot_dropped", "tug",
             "unreachable", "lost_track", "timeout_detect",
             "timeout_track", "timeout_reach", "timeout_grasp", "timeout_take_load",
             "timeout_retract", "episode_timeout", "fault")
