@@ -1,9 +1,11 @@
 """Perception subcommands of the ``fsm-handover`` CLI (dataset, eval-detector, calibrate).
 
-- ``dataset --out DIR --images N --seed S [--augment]``: render a labelled shaft dataset
-  from the giver's wrist camera (Pascal VOC + YOLO labels, train/test split);
-- ``eval-detector DIR [--detector NAME] [--split test|train|all] [--json FILE]``: VOC
-  AP@0.5 per class, mAP and median time per image, printed like the paper's Table I;
+- ``dataset --out DIR --images N --seed S [--augment] [--randomize]``: render a labelled
+  shaft dataset from the giver's wrist camera (Pascal VOC + YOLO labels, train/test split;
+  ``--randomize``: domain randomisation, :mod:`~fsm_handover.perception.domain_randomization`);
+- ``eval-detector DIR[:SPLIT]... [--detector NAME]... [--split test|train|all] [--json FILE]``:
+  VOC AP@0.5 per class, mAP and median time per image of each detector on each dataset,
+  printed like the paper's Table I (``dnn`` without ``--model``: the shipped model);
 - ``calibrate SCENARIO [--out FILE]``: DLT calibration of the giver's camera on a rendered
   3D target; prints the errors against the renderer's camera, writes the calibration YAML.
 
@@ -21,6 +23,9 @@ from pathlib import Path
 from fsm_handover.errors import ConfigError
 
 EXIT_OK, EXIT_FAILED = 0, 1
+EVAL_CONF = 0.05
+"""Score threshold of the learned detectors for AP (VOC practice: low, the curve needs the
+tail); a scenario's run uses its own ``perception.detector.score_threshold``."""
 
 
 def _positive_int(text: str, flag: str) -> int:
@@ -78,7 +83,7 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     cell = replace(cell, shaft_type="CSE", extra_shafts=(ShaftPlacement("CSI"),))
     backend = PybulletBackend(cell)
     try:
-        gen = SceneGenerator(backend)
+        gen = SceneGenerator(backend, randomize=args.randomize)
         summary = generate_dataset(
             out, n, seed, augment_train=args.augment, progress=not args.quiet, generator=gen
         )
@@ -87,7 +92,8 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     counts = ", ".join(f"{k} {v}" for k, v in summary.box_counts.items())
     print(
         f"{out}: {summary.n_rendered} rendered images, {summary.n_train} train / "
-        f"{summary.n_test} test{' (train augmented x4)' if args.augment else ''}; boxes: {counts}"
+        f"{summary.n_test} test{' (train augmented x4)' if args.augment else ''}"
+        f"{' (domain-randomised)' if args.randomize else ''}; boxes: {counts}"
     )
     return EXIT_OK
 
@@ -100,26 +106,36 @@ def _detector_for(name: str, model: str | None, holder: dict):
 
     if name == "oracle":  # fed from the labels of the image being evaluated
         return make_detector("oracle", project_fn=lambda: holder.get("truths", ()))
-    if name == "dnn":
+    if name == "dnn":  # --model or the shipped robot-to-robot model
+        from fsm_handover.perception.dnn_detector import learned_detector
+
+        return learned_detector(model, "shaft_r2r", key="--model", conf_threshold=EVAL_CONF)
+    if name == "frcnn_onnx":
         if not model:
-            raise ConfigError("the dnn detector needs --model FILE.onnx", key="--model")
-        return make_detector("dnn", model_path=model)
+            raise ConfigError("the frcnn_onnx detector needs --model FILE.onnx", key="--model")
+        return make_detector("frcnn_onnx", model_path=model, conf_threshold=EVAL_CONF)
     if model:
         raise ConfigError(f"--model is only for the dnn detector, not '{name}'", key="--model")
     return make_detector(name)
 
 
-def cmd_eval_detector(args: argparse.Namespace) -> int:
-    """Evaluate a detector on a dataset split; prints the table, writes JSON."""
-    from fsm_handover.perception.dataset import load_split, progress_bar
-    from fsm_handover.perception.evaluation import evaluate_detector, format_table
+def _dir_and_split(text: str, default: str) -> tuple[str, str]:
+    """``DIR`` or ``DIR:SPLIT`` (SPLIT one of train, test, all)."""
+    from fsm_handover.perception.dataset import SPLITS
 
-    items = load_split(args.dir, args.split)
-    if not items:
-        raise ConfigError(f"the {args.split} split is empty", file=str(args.dir))
+    head, sep, tail = text.rpartition(":")
+    if sep and tail in SPLITS and head:
+        return head, tail
+    return text, default
+
+
+def _evaluate_one(name: str, model: str | None, items, quiet: bool):
+    from fsm_handover.perception.dataset import progress_bar
+    from fsm_handover.perception.evaluation import evaluate_detector
+
     holder: dict = {}
-    detector = _detector_for(args.detector, args.model, holder)
-    bar = progress_bar(len(items), "detecting", quiet=args.quiet)
+    detector = _detector_for(name, model, holder)
+    bar = progress_bar(len(items), f"{name}", quiet=quiet)
 
     def images():
         for it in items:
@@ -127,16 +143,37 @@ def cmd_eval_detector(args: argparse.Namespace) -> int:
             yield it.load_rgb(), it.truths
 
     try:
-        ev = evaluate_detector(detector, images(), on_image=lambda i: bar.update())
+        return evaluate_detector(detector, images(), on_image=lambda i: bar.update())
     finally:
         bar.close()
-    print(format_table(ev, name=f"{args.detector} (ours)"))
-    data = {
-        **ev.to_json(),
-        "detector": args.detector,
-        "split": args.split,
-        "dataset": str(args.dir),
-    }
+
+
+def cmd_eval_detector(args: argparse.Namespace) -> int:
+    """Evaluate detectors on dataset splits; prints Table I per dataset, writes JSON."""
+    from fsm_handover.perception.dataset import load_split
+    from fsm_handover.perception.evaluation import format_rows
+
+    names = args.detector or ["color"]
+    models = {"dnn": args.model, "frcnn_onnx": args.frcnn_model}
+    if args.model and "dnn" not in names:
+        raise ConfigError("--model is only for the dnn detector", key="--model")
+    results = []
+    for text in args.dir:
+        root, split = _dir_and_split(text, args.split)
+        items = load_split(root, split)
+        if not items:
+            raise ConfigError(f"the {split} split is empty", file=str(root))
+        rows = []
+        for name in names:
+            ev = _evaluate_one(name, models.get(name), items, args.quiet)
+            rows.append((f"{name} (ours)", ev))
+            results.append(
+                {**ev.to_json(), "detector": name, "split": split, "dataset": str(root)}
+            )
+        print(f"{root} [{split}]")
+        print(format_rows(rows))
+        print()
+    data = results[0] if len(results) == 1 else {"evaluations": results}
     if args.json:
         path = Path(args.json)
         try:
@@ -220,6 +257,11 @@ def add_parsers(
         action="store_true",
         help="add flipped, cropped and zoomed copies of the training images",
     )
+    p.add_argument(
+        "--randomize",
+        action="store_true",
+        help="domain randomisation: lighting, box/table/part colours, distractors, camera effects",
+    )
     p.add_argument("--scenario", help="take the giver camera's values from this scenario")
     p.add_argument("--force", action="store_true", help="write into a folder holding a dataset")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -229,9 +271,17 @@ def add_parsers(
     p = sub.add_parser(
         "eval-detector", help="VOC AP@0.5 per class, mAP and time per image on a dataset split"
     )
-    p.add_argument("dir", help="dataset folder written by 'fsm-handover dataset'")
-    p.add_argument("--detector", default="color", help="detector plugin (default: color)")
+    p.add_argument(
+        "dir", nargs="+", help="dataset folders written by 'fsm-handover dataset' (DIR:SPLIT "
+        "overrides --split for one)"
+    )
+    p.add_argument(
+        "--detector", action="append",
+        help="detector plugin, repeatable: one row each (default: color; dnn: the shipped "
+        "one-stage model unless --model; frcnn_onnx: --frcnn-model)",
+    )
     p.add_argument("--model", help="model file for the dnn detector (.onnx)")
+    p.add_argument("--frcnn-model", help="model file for the frcnn_onnx detector (.onnx)")
     p.add_argument("--split", default="test", choices=("test", "train", "all"))
     p.add_argument("--json", help="write the figures to this JSON file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -245,3 +295,60 @@ def add_parsers(
     p.add_argument("--out", default="calibration.yaml", help="calibration file to write")
     add_set(p)
     p.set_defaults(func=cmd_calibrate)
+    add_train_parser(sub)
+
+
+# -------------------------------------------------------------------------------- train
+
+
+def cmd_train_detector(args: argparse.Namespace) -> int:
+    """Train a detector (needs the learn extra); writes MODEL.onnx and its card MODEL.json."""
+    from fsm_handover.perception.train_detector import TrainConfig, train, write_card
+
+    cfg = TrainConfig(
+        arch=args.arch,
+        epochs=_positive_int(args.epochs, "--epochs"),
+        batch=_positive_int(args.batch, "--batch"),
+        width=_positive_int(args.width, "--width"),
+        seed=int(args.seed),
+        threads=_positive_int(args.threads, "--threads"),
+        eval_every=_positive_int(args.eval_every, "--eval-every"),
+    )
+    for d in [*args.datasets, *(args.val or [])]:
+        if not Path(d, "train.txt").is_file():
+            raise ConfigError("not a dataset written by 'fsm-handover dataset'", file=str(d))
+    out = Path(args.out)
+    log_path = out.with_suffix(".log.jsonl")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(log_path, "w", encoding="utf-8") as log_f:
+
+        def log(line: str) -> None:
+            print(line, flush=True)
+            if line.startswith("{"):
+                log_f.write(line + "\n")
+                log_f.flush()
+
+        summary = train(args.datasets, out, cfg, val_datasets=args.val or None, log=log)
+    card = write_card(out, summary)
+    print(f"wrote {out} and its card {card}; curve in {log_path}")
+    return EXIT_OK
+
+
+def add_train_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``train-detector`` subcommand."""
+    p = sub.add_parser(
+        "train-detector",
+        help="train a one-stage (yolo) or two-stage (frcnn) detector, export ONNX (learn extra)",
+    )
+    p.add_argument("datasets", nargs="+", help="dataset folders (their train splits)")
+    p.add_argument("--arch", choices=("yolo", "frcnn"), default="yolo")
+    p.add_argument("--out", required=True, help="model file to write (.onnx)")
+    p.add_argument("--val", nargs="*", help="validation datasets (their test splits; default: "
+                   "the training datasets')")
+    p.add_argument("--epochs", default="30")
+    p.add_argument("--batch", default="16")
+    p.add_argument("--width", default="16", help="yolo: channels of the first stage")
+    p.add_argument("--seed", default="0")
+    p.add_argument("--threads", default="1", help="torch threads (default 1)")
+    p.add_argument("--eval-every", default="2", help="epochs between validation mAPs")
+    p.set_defaults(func=cmd_train_detector)

@@ -164,10 +164,18 @@ class SceneGenerator:
     ``backend``: a :class:`~fsm_handover.sim_backends.PybulletBackend` holding one CSE
     and one CSI (default: one is built, with the CSI as an extra shaft, and closed by
     :meth:`close`); ``options``: :class:`SceneOptions`; ``texture_seed``: seed of the
-    procedural table textures.
+    procedural table textures (and of the distractors' shapes); ``randomize``: domain
+    randomisation (:mod:`.domain_randomization`) instead of the standard looks.
     """
 
-    def __init__(self, backend=None, options: SceneOptions | None = None, texture_seed: int = 0):
+    def __init__(
+        self,
+        backend=None,
+        options: SceneOptions | None = None,
+        texture_seed: int = 0,
+        *,
+        randomize: bool = False,
+    ):
         from fsm_handover.sim_backends import scene_extras
         from fsm_handover.sim_backends.cell_config import CellConfig, ShaftPlacement
         from fsm_handover.sim_backends.pybullet_backend import PybulletBackend
@@ -205,6 +213,11 @@ class SceneGenerator:
         c = backend.cell
         self._inner = np.asarray(c.box_inner_size_m, dtype=float)
         self._wall = float(c.box_wall_m)
+        self.randomizer = None
+        if randomize:
+            from .domain_randomization import SceneRandomizer
+
+            self.randomizer = SceneRandomizer(backend, self.textures, seed=texture_seed)
 
     def close(self) -> None:
         """Close the backend if this generator built it."""
@@ -376,6 +389,8 @@ class SceneGenerator:
             if cam is not None:
                 break
         _, cam_meta = cam
+        if self.randomizer is not None:
+            return self._finish(rng, mode, poses, cam_meta)
         textured = rng.random() < o.p_texture
         if textured:
             tex = int(rng.integers(len(self.textures.texture_ids)))
@@ -392,13 +407,6 @@ class SceneGenerator:
         if sigma > 0:
             noisy = rgb.astype(np.float32) + rng.normal(0.0, sigma, rgb.shape).astype(np.float32)
             rgb = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
-        gt = self.backend.truth.gt_boxes("giver", seg=view.seg)
-        giver = self.backend.robot("giver")
-        truths = tuple(Detection(g.class_name, g.box_xyxy_px, 1.0) for g in gt)
-        shafts = tuple(
-            ShaftPose(self.shaft_bodies[t], t, self._T_world_shaft(t, *pose))
-            for t, pose in poses.items()
-        )
         meta = {
             "mode": mode,
             "shafts": {t: [round(float(v), 4) for v in pose] for t, pose in poses.items()},
@@ -407,6 +415,44 @@ class SceneGenerator:
             "lighting": light.to_dict(),
             "pixel_noise_std": round(sigma, 3),
         }
+        return self._sample_record(rgb, view, poses, meta)
+
+    def _finish(self, rng: np.random.Generator, mode: str, poses: dict, cam_meta: dict):
+        """The randomised looks, render and camera (:mod:`.domain_randomization`)."""
+        from .domain_randomization import camera_effects, random_lighting_wide
+
+        ex = self._extras
+        if rng.random() < 0.5:
+            tex = int(rng.integers(len(self.textures.texture_ids)))
+            ex.set_table_look(self.backend, (1.0, 1.0, 1.0, 1.0), self.textures.texture_ids[tex])
+            table: dict = {"texture": tex, "pattern": self.textures.patterns[tex]}
+        else:
+            rgb_t = ex.random_surface_rgb(rng, max_saturation=0.7)
+            ex.set_table_look(self.backend, (*rgb_t.tolist(), 1.0), None)
+            table = {"rgb": [round(float(v), 3) for v in rgb_t]}
+        light, kelvin = random_lighting_wide(rng)
+        outer = self._inner[:2] + 2 * self._wall
+        looks = self.randomizer.apply(rng, self.T_world_box, outer)  # type: ignore[union-attr]
+        view = ex.render_view(self.backend, "giver", lighting=light)
+        rgb, cam_fx = camera_effects(view.rgb, rng)
+        meta = {
+            "mode": mode,
+            "shafts": {t: [round(float(v), 4) for v in pose] for t, pose in poses.items()},
+            "camera": cam_meta,
+            "table": table,
+            "lighting": {**light.to_dict(), "kelvin": round(kelvin, 1)},
+            "randomized": {**looks, "camera": cam_fx},
+        }
+        return self._sample_record(rgb, view, poses, meta)
+
+    def _sample_record(self, rgb: np.ndarray, view, poses: dict, meta: dict) -> SceneSample:
+        gt = self.backend.truth.gt_boxes("giver", seg=view.seg)
+        giver = self.backend.robot("giver")
+        truths = tuple(Detection(g.class_name, g.box_xyxy_px, 1.0) for g in gt)
+        shafts = tuple(
+            ShaftPose(self.shaft_bodies[t], t, self._T_world_shaft(t, *pose))
+            for t, pose in poses.items()
+        )
         return SceneSample(
             rgb=rgb,
             depth_m=view.depth_m,
