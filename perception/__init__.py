@@ -64,7 +64,7 @@ from .dlt_calibration import (
     estimate_projection_dlt,
     reprojection_errors,
 )
-from .dnn_detector import DnnDetector, LetterboxInfo, decode_yolo, letterbox
+from .dnn_detector import DnnDetector, LetterboxInfo, decode_yolo, learned_detector, letterbox
 from .evaluation import (
     DetectorEvaluation,
     GraspEvaluation,
@@ -76,6 +76,7 @@ from .evaluation import (
     format_table,
     make_detector,
 )
+from .frcnn_onnx import OnnxFasterRcnnDetector
 from .grasp_estimator import (
     GraspEstimate,
     GraspEstimationError,
@@ -98,6 +99,8 @@ from .stillness_monitor import StillnessMonitor
 
 __all__ = [
     "CLASSES",
+    "OnnxFasterRcnnDetector",
+    "learned_detector",
     "SHAFT_CLASSES",
     "ApResult",
     "CalibrationError",

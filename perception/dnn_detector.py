@@ -404,3 +404,82 @@ class DnnDetector:
             Detection(self.class_names[class_ids[i]], boxes[i], float(np.clip(scores[i], 0.0, 1.0)))
             for i in keep
         ]
+
+
+# ---------------------------------------------------------------------------------- shipped
+
+SHIPPED_MODELS = {"shaft_r2r": "shaft_r2r_yolo.onnx"}
+"""The shipped one-stage model of each scenario kind, in :mod:`fsm_handover.models`."""
+
+
+def shipped_model(kind: str) -> Path:
+    """The path of the shipped detector of scenario ``kind`` (ConfigError if it has none)."""
+    from fsm_handover.errors import ConfigError
+    from fsm_handover.models import path
+
+    if kind not in SHIPPED_MODELS:
+        raise ConfigError(
+            f"no shipped dnn detector for the kind '{kind}' (shipped: {sorted(SHIPPED_MODELS)}); "
+            "give perception.detector.model_path",
+            key="perception.detector.model_path",
+        )
+    return path(SHIPPED_MODELS[kind])
+
+
+def model_card(model_path: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The model card ``MODEL.json`` beside ``MODEL.onnx`` (None if there is none)."""
+    import json
+
+    from fsm_handover.errors import ConfigError
+
+    card = Path(model_path).with_suffix(".json")
+    if not card.is_file():
+        return None
+    try:
+        data = json.loads(card.read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"not a readable model card: {exc}", file=str(card)) from None
+    if not isinstance(data, dict):
+        raise ConfigError("a model card must be a JSON object", file=str(card))
+    return data
+
+
+def learned_detector(
+    model_path: str | os.PathLike[str] | None,
+    kind: str = "shaft_r2r",
+    class_names: Sequence[str] = CLASSES,
+    *,
+    key: str = "perception.detector.model_path",
+    **kwargs: Any,
+) -> DnnDetector:
+    """A set-up :class:`DnnDetector` for ``model_path`` (default: the shipped model of
+    ``kind``), with the input size of its model card when it has one.
+
+    Bad input raises :class:`~fsm_handover.errors.ConfigError` naming the file: a missing
+    file, a card whose classes are not ``class_names``, a network whose output does not
+    fit ``len(class_names)`` classes.
+    """
+    from fsm_handover.errors import ConfigError
+
+    path = Path(model_path) if model_path else shipped_model(kind)
+    if not path.is_file():
+        raise ConfigError("model file does not exist", file=str(path), key=key)
+    card = model_card(path)
+    names = tuple(class_names)
+    if card is not None:
+        card_classes = tuple(card.get("classes", ()))
+        if card_classes != names:
+            raise ConfigError(
+                f"the model's {len(card_classes)} classes {list(card_classes)} (its card) do "
+                f"not fit the scenario's {len(names)} classes {list(names)}",
+                file=str(path),
+                key=key,
+            )
+        if "input_size_wh" in card:
+            kwargs.setdefault("input_size", tuple(int(v) for v in card["input_size_wh"]))
+    try:
+        det = DnnDetector(path, class_names=names, **kwargs)
+        det.setup()
+    except FsmHandoverError as exc:
+        raise ConfigError(str(exc), file=str(path), key=key) from None
+    return det

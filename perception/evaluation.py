@@ -128,6 +128,12 @@ def evaluate_detector(
 
 def format_table(ev: DetectorEvaluation, name: str = "color (ours)", where: str = "CPU") -> str:
     """Table I of the paper with our row: CSE, CSI, RB, mAP@0.5, time/image."""
+    return format_rows([(name, ev)], where)
+
+
+def format_rows(rows: Sequence[tuple[str, DetectorEvaluation]], where: str = "CPU") -> str:
+    """Table I of the paper with one row per ``(name, evaluation)`` of ours."""
+    ev = rows[0][1]
     head = (
         f"{'detector':24s} {'CSE':>6s} {'CSI':>6s} {'RB':>6s} {'mAP@0.5':>8s} {'time/image':>16s}"
     )
@@ -143,9 +149,10 @@ def format_table(ev: DetectorEvaluation, name: str = "color (ours)", where: str 
     for label, ap, ms, hw in PAPER_ROWS:
         cells = " ".join(fmt(ap[c]) for c in CLASSES)
         lines.append(f"{label:24s} {cells} {PAPER_MAP[label]:8.3f} {f'{ms:.0f} ms ({hw})':>16s}")
-    cells = " ".join(fmt(ev.ap.get(c, math.nan)) for c in CLASSES)
-    mp = "     n/a" if math.isnan(ev.map50) else f"{ev.map50:8.3f}"
-    lines.append(f"{name:24s} {cells} {mp} {f'{ev.ms_per_image:.1f} ms ({where})':>16s}")
+    for name, ev in rows:
+        cells = " ".join(fmt(ev.ap.get(c, math.nan)) for c in CLASSES)
+        mp = "     n/a" if math.isnan(ev.map50) else f"{ev.map50:8.3f}"
+        lines.append(f"{name:24s} {cells} {mp} {f'{ev.ms_per_image:.1f} ms ({where})':>16s}")
     return "\n".join(lines)
 
 

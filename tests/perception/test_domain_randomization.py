@@ -69,9 +69,11 @@ def test_randomized_set_is_seeded_and_differs_from_the_standard(randomized, tmp_
 def test_kelvin_rgb_runs_from_warm_to_cool():
     """A black body is reddish at 2700 K, about white at 6600 K, bluish at 8000 K."""
     warm, white, cool = kelvin_rgb(2700), kelvin_rgb(6600), kelvin_rgb(8000)
-    assert warm[0] == 1.0 and warm[2] < 0.6
+    assert warm[0] == 1.0
+    assert warm[2] < 0.6
     assert min(white) > 0.97
-    assert cool[2] == 1.0 and cool[0] < 0.95
+    assert cool[2] == 1.0
+    assert cool[0] < 0.95
 
 
 def test_camera_effects_keep_the_image_and_are_seeded():
@@ -82,7 +84,8 @@ def test_camera_effects_keep_the_image_and_are_seeded():
     img = np.clip(img + rng_img.integers(0, 20, img.shape), 0, 255).astype(np.uint8)
     a, meta = camera_effects(img, np.random.default_rng(4))
     b, _ = camera_effects(img, np.random.default_rng(4))
-    assert a.shape == img.shape and a.dtype == np.uint8
+    assert a.shape == img.shape
+    assert a.dtype == np.uint8
     assert np.array_equal(a, b)
     assert {"gain", "gamma", "shot_noise", "read_noise"} <= set(meta)
     inside, outside = a[22:38, 32:48].mean(), a[:15].mean()

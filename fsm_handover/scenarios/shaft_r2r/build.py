@@ -84,6 +84,12 @@ def build_detector(sc: ShaftScenario, truth: Any) -> Any:
                     for b in truth.gt_boxes("giver")]
 
         det = cls(project, miss_rate=0.0, jitter_px=0.0, false_positive_rate=0.0, seed=sc.seed)
+    elif d.name == "dnn" and not d.config_path:
+        # ONNX: the given file or the kind's shipped model, sized by its model card
+        from fsm_handover.perception.dnn_detector import learned_detector
+
+        return learned_detector(d.model_path or None, "shaft_r2r",
+                                conf_threshold=d.score_threshold)
     elif d.name == "dnn":
         det = cls(d.model_path, d.config_path or None, conf_threshold=d.score_threshold)
     else:
