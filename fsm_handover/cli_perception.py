@@ -313,6 +313,7 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
         seed=int(args.seed),
         threads=_positive_int(args.threads, "--threads"),
         eval_every=_positive_int(args.eval_every, "--eval-every"),
+        max_minutes=None if args.minutes is None else float(args.minutes),
     )
     for d in [*args.datasets, *(args.val or [])]:
         if not Path(d, "train.txt").is_file():
@@ -351,4 +352,6 @@ def add_train_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", default="0")
     p.add_argument("--threads", default="1", help="torch threads (default 1)")
     p.add_argument("--eval-every", default="2", help="epochs between validation mAPs")
+    p.add_argument("--minutes", help="wall-time budget: the schedule ends and training stops "
+                   "when it is spent, if before --epochs")
     p.set_defaults(func=cmd_train_detector)

@@ -12,8 +12,10 @@ Two architectures (both trained from scratch: nothing is downloaded):
 
 Images are letterboxed exactly as :func:`~.dnn_detector.letterbox` does at run time.
 Training augments with random horizontal and vertical flips and a brightness/contrast
-jitter. Every ``eval_every`` epochs the model is scored (VOC mAP@0.5,
-:mod:`.average_precision`) on the validation images and a JSON line is logged
+jitter. The learning rate warms up, then follows a cosine to 2 % of ``lr`` over the
+planned steps or, with ``max_minutes``, over that wall time if it ends first (training then
+stops: the card gives the epochs done). Every ``eval_every`` epochs the model is scored
+(VOC mAP@0.5, :mod:`.average_precision`) on the validation images and a JSON line is logged
 (``MODEL.log.jsonl``): epoch, mean loss, mAP, wall time. The exported model is the last
 epoch's. Needs the ``learn`` extra (torch, torchvision, onnx; onnxruntime for frcnn).
 Wall-clock times here are for the log and the model card only.
@@ -52,7 +54,8 @@ class TrainConfig:
     seed: int = 0
     threads: int = 1
     eval_every: int = 2
-    max_val_images: int = 120
+    max_val_images: int = 100
+    max_minutes: float | None = None
     classes: tuple[str, ...] = CLASSES
 
 
@@ -125,11 +128,12 @@ def yolo_detections(rows: np.ndarray, info: LetterboxInfo, image_wh, classes, si
 
 
 def _evaluate(predict, imgs, infos, truths, classes, limit: int) -> float:
+    """mAP@0.5 on up to ``limit`` evenly spaced validation images."""
     from .average_precision import mean_average_precision
 
-    n = min(len(imgs), limit)
-    dets = [predict(imgs[i], infos[i]) for i in range(n)]
-    res = mean_average_precision(dets, [truths[i] for i in range(n)], classes, 0.5)
+    pick = np.unique(np.linspace(0, len(imgs) - 1, min(len(imgs), limit)).round().astype(int))
+    dets = [predict(imgs[i], infos[i]) for i in pick]
+    res = mean_average_precision(dets, [truths[i] for i in pick], classes, 0.5)
     return float(res.map)
 
 
@@ -210,15 +214,22 @@ def train(
     n = len(targets)
     steps_per_epoch = max(1, math.ceil(n / cfg.batch))
     total = steps_per_epoch * cfg.epochs
-    warm = min(200, total // 10 + 1)
-    sched = torch.optim.lr_scheduler.LambdaLR(
-        opt,
-        lambda s: min(1.0, (s + 1) / warm)
-        * (0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * s / total))),
-    )
+    warm = min(100, total // 10 + 1)
+    budget_s = None if cfg.max_minutes is None else 60.0 * cfg.max_minutes
     curve = []
     t_train = time.perf_counter()
+    step = 0
+    epochs_done = 0
+
+    def progress() -> float:
+        p = step / total
+        if budget_s is not None:
+            p = max(p, (time.perf_counter() - t_train) / budget_s)
+        return min(p, 1.0)
+
     for epoch in range(1, cfg.epochs + 1):
+        if progress() >= 1.0:
+            break
         model.train()
         order = rng.permutation(n)
         losses = []
@@ -227,15 +238,22 @@ def train(
             batch, tgts = _flip(imgs[sel].copy(), [targets[i] for i in sel], size_wh, rng)
             x = _to_tensor(batch, rng, jitter=True)
             loss, _parts = step_loss(x, tgts)
+            factor = min(1.0, (step + 1) / warm) * (
+                0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * progress()))
+            )
+            for g in opt.param_groups:
+                g["lr"] = cfg.lr * factor
             opt.zero_grad()
             (loss / len(sel)).backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
             opt.step()
-            sched.step()
+            step += 1
             losses.append(float(loss.detach()) / len(sel))
+        epochs_done = epoch
+        last = epoch == cfg.epochs or progress() >= 1.0
         row = {"epoch": epoch, "loss": round(float(np.mean(losses)), 5),
-               "wall_s": round(time.perf_counter() - t_train, 1)}
-        if epoch % cfg.eval_every == 0 or epoch == cfg.epochs:
+               "lr": round(cfg.lr * factor, 6), "wall_s": round(time.perf_counter() - t_train, 1)}
+        if epoch % cfg.eval_every == 0 or last:
             row["val_map50"] = round(
                 _evaluate(predict, v_imgs, v_infos, v_truths, classes, cfg.max_val_images), 4
             )
@@ -252,7 +270,9 @@ def train(
         "arch": cfg.arch,
         "classes": list(classes),
         "input_size_wh": list(size_wh),
-        "epochs": cfg.epochs,
+        "epochs": epochs_done,
+        "epochs_planned": cfg.epochs,
+        "max_minutes": cfg.max_minutes,
         "batch": cfg.batch,
         "lr": cfg.lr,
         "width": cfg.width,
