@@ -1,0 +1,56 @@
+"""Smoke runs of ``fsm-handover train-detector`` (the learn extra; marker ``train``, not in CI).
+
+One epoch of each architecture on a tiny rendered set: the command writes an ONNX model and
+its card, the curve log has the epoch, and the exported model runs in the run-time adapter
+(OpenCV DNN for yolo, onnxruntime for frcnn) with the training classes.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from fsm_handover.cli import main
+
+pytestmark = pytest.mark.train
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    pytest.importorskip("torch")
+    out = tmp_path_factory.mktemp("tiny") / "ds"
+    argv = ["dataset", "--out", str(out), "--images", "6", "--seed", "9", "--randomize", "--quiet"]
+    assert main(argv) == 0
+    return out
+
+
+@pytest.mark.parametrize("arch", ["yolo", "frcnn"])
+def test_one_epoch_trains_exports_and_runs(arch, tiny, tmp_path, capsys):
+    """One epoch: model + card + curve written; the model runs in its run-time adapter."""
+    model = tmp_path / f"{arch}.onnx"
+    argv = ["train-detector", str(tiny), "--arch", arch, "--out", str(model), "--epochs", "1",
+            "--batch", "2"]
+    assert main(argv) == 0
+    card = json.loads(model.with_suffix(".json").read_text())
+    assert card["arch"] == arch
+    assert card["classes"] == ["CSE", "CSI", "RB"]
+    assert card["epochs"] == 1
+    curve = [json.loads(x) for x in model.with_suffix(".log.jsonl").read_text().splitlines()]
+    assert curve[0]["epoch"] == 1
+    assert np.isfinite(curve[0]["loss"])
+    assert 0.0 <= curve[0]["val_map50"] <= 1.0
+    from fsm_handover.perception.dataset import load_split
+    from fsm_handover.perception.evaluation import make_detector
+
+    if arch == "yolo":
+        from fsm_handover.perception.dnn_detector import learned_detector
+
+        det = learned_detector(model)
+        assert det.input_size_wh == tuple(card["input_size_wh"])
+    else:
+        pytest.importorskip("onnxruntime")
+        det = make_detector("frcnn_onnx", model_path=model)
+    dets = det.detect(load_split(tiny, "all")[0].load_rgb())
+    assert all(d.class_name in card["classes"] for d in dets)
