@@ -10,7 +10,8 @@ images of 640x480); times are wall-clock per forward pass [ms], median (and p90)
 after 3 warm-up passes, and the median process CPU time (``cpu_median``: steadier when
 other jobs share the machine; with one thread it is the work done); ``detect_ms``: the
 whole :meth:`DnnDetector.detect` (letterbox, forward, decode, NMS) with OpenCV;
-``max_abs_diff``: largest difference of the two runtimes' outputs (they must agree). onnxruntime comes with the ``learn`` extra.
+``max_abs_diff``: largest difference of the two runtimes' outputs (they must agree);
+onnxruntime comes with the ``learn`` extra.
 """
 
 from __future__ import annotations
