@@ -184,7 +184,7 @@ def test_oracle_on_its_own_labels_scores_one(dataset, capsys):
         ["dataset", "--out", "{tmp}/x", "--images", "2", "--set", "seed=1"],
         ["eval-detector", "{tmp}/missing"],
         ["eval-detector", "{ds}", "--detector", "nope"],
-        ["eval-detector", "{ds}", "--detector", "dnn"],
+        ["eval-detector", "{ds}", "--detector", "dnn", "--model", "{tmp}/missing.onnx"],
         ["dataset", "--out", "{ds}", "--images", "2"],
     ],
 )
