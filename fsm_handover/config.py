@@ -153,7 +153,8 @@ class FsmCfg:
 
 @dataclass(frozen=True)
 class DetectorCfg:
-    """The shaft/bearing detector plugin."""
+    """The shaft/bearing detector plugin (``dnn`` with an empty ``model_path``: the shipped
+    one-stage model of the scenario's kind, sized by its model card)."""
 
     name: str = spec("color", plugin="detector")
     model_path: str = ""
