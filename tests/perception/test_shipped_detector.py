@@ -24,8 +24,8 @@ model scores 0.901 on the 227-image standard test set; over 300 random 8-image s
 it the mAP ranged 0.679-1.0 (1st percentile 0.746; the model card's ``ci_bound``). The bound
 sits below that minimum and above what a broken pipeline gives: an untrained or
 mis-decoded model scores ~0, CSE and CSI swapped leave at most RB's third plus chance
-(< 0.5). (On randomised images the 8-image spread is too wide for a useful bound: 0.29-0.9
-around 0.594.)"""
+(< 0.5). (On randomised images the 8-image spread is too wide for a useful bound: minimum
+0.29, median 0.63, around the held-back set's 0.594.)"""
 
 
 @pytest.fixture(scope="module")
