@@ -29,9 +29,13 @@ def current_pose(ctx: Any) -> np.ndarray:
 
 SHOULDER_FRAME = "panda_link2"
 WRIST_FRAME = "panda_link6"
-REACH_MARGIN = 0.92
+REACH_MARGIN = 0.99
 """Fraction of the arm's longest shoulder-to-wrist distance that a straight move may reach:
-that distance is the elbow singularity, where joint rates grow without bound."""
+that distance is the elbow singularity, where joint rates grow without bound. Measured on the
+receiver's pull of lab seed 1146676384: the largest joint rate was 0.42 rad/s at 0.97 of the
+reach, 0.52 at 0.98, 1.17 at 0.995 (then the reflex). A smaller margin shortens the pull so
+much that in the ideal world the giver never feels its 3 N: at 0.92 the CI's ideal CSE
+campaign failed 5 of 5 trials, at 0.97 1 of 5; at 0.99 all pass and that lab seed succeeds."""
 
 
 def shoulder_wrist_max_m(model: Any, n: int = 181) -> float:

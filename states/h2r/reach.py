@@ -163,8 +163,10 @@ class Reach(H2RState):
     def _moved(self, ctx: AgentContext) -> bool:
         """``moved_frames`` new estimates in a row put the grasp point ``moved_m`` from the
         planned one."""
+        if self.moved_m is None:
+            return False
         est, est0 = ctx.robot.latest, self._est0
-        if (self.moved_m is None or self._phase == "approach" or est is None or est0 is None
+        if (self._phase == "approach" or est is None or est0 is None
                 or est.t_s <= est0.t_s or est.class_name != est0.class_name):
             return False
         if self._seen_t == est.t_s:

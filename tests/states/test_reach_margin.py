@@ -38,7 +38,7 @@ def test_longest_reach_bounds_every_configuration(model):
 def test_travel_stops_on_the_margin_sphere(model):
     """Marching along the ray in 0.1 mm steps leaves the margin sphere where the closed form
     says; a move that stays inside is not shortened; a wrist outside gets no travel."""
-    r = 0.92 * shoulder_wrist_max_m(model)
+    r = 0.99 * shoulder_wrist_max_m(model)
     q = np.array([0.07, 0.02, -0.05, -1.73, -0.04, 1.66, 2.38])
     up = np.array([0.0, 0.0, 1.0])
     travel = reachable_travel_m(model, q, up, 1.0)

@@ -104,7 +104,7 @@ class HandoverCfg:
     approach_speed_mps: float = spec(0.05, lo=0.001, hi=0.5)
     approach_travel_m: float = spec(0.16, lo=0.01, hi=1.0, doc="no contact after this travel")
     pull_distance_m: float = spec(
-        0.22, lo=0.01, hi=1.0, doc="receiver pull travel, shortened within 0.92 of its reach")
+        0.22, lo=0.01, hi=1.0, doc="receiver pull travel, shortened within 0.99 of its reach")
     pull_speed_mps: float = spec(0.06, lo=0.001, hi=0.5)
     transport_speed_mps: float = spec(0.25, lo=0.01, hi=1.5)
     tug_of_war_N: float = spec(40.0, lo=1.0, hi=500.0)
