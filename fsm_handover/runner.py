@@ -169,6 +169,12 @@ def run_episode(
         k = 0
         for k in range(n_max):
             t = backend.t_s
+            if k % n_sig == 0:
+                # the signals the machines are about to read: the estimate of the last control
+                # tick and the truth up to t, so a trace value at t is the FSM's input at t
+                t_s0 = pc()
+                ep.sample(rec, t)
+                t_trace += pc() - t_s0
             t0 = pc()
             if k % n_fsm == 0:
                 rp0 = seen_s()
@@ -188,11 +194,8 @@ def run_episode(
             t_ctl += t2 - t1
             t_phys += t3 - t2
             t_truth += t4 - t3
-            if k % n_sig == 0:
-                ep.sample(rec, backend.t_s)
-                t_trace += pc() - t4
-                if view is not None:
-                    view.sample(ep, rec, backend.t_s)
+            if k % n_sig == 0 and view is not None:
+                view.sample(ep, rec, backend.t_s)
             if k % n_bar == 0:
                 bar.update(round(backend.t_s - bar.n, 3))
             if all(a.done for a in agents):

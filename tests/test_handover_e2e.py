@@ -129,13 +129,11 @@ def test_true_forces_against_the_shafts_weight(nominal):
         assert 0.0 <= err["median"] <= err["p95"]
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "found by the last CI run of the stop, not yet analysed: on the main job's lab episode "
-    "with the receiver's pull margin at 0.99 this check fails (it passed at 0.92)"))
-def test_release_within_one_fsm_tick_of_the_threshold(nominal):
-    """The giver releases with its estimated f_x beyond the release threshold, and the
-    recorded f_x was beyond it for no more than one FSM tick before the release (no late,
-    lagged or mis-signed threshold test)."""
+def test_release_at_the_first_fsm_tick_beyond_the_threshold(nominal):
+    """The giver releases at the first FSM tick whose estimated f_x is beyond the release
+    threshold, on that value (no late, lagged or mis-signed threshold test). The trace's
+    signals at t are what the machines read at their tick at t, so this is exact: a dip of
+    the estimate between two ticks is not seen by the 100 Hz machine, and must not count."""
     out = nominal[1]
     s = json.loads((out / "summary.json").read_text())
     sc = json.loads((out / "scenario.json").read_text())
@@ -147,14 +145,14 @@ def test_release_within_one_fsm_tick_of_the_threshold(nominal):
     release = next(r for r in giver if r.source == "hold")
     assert (release.outcome, release.target) == ("pulled", "release")
     assert s["release_force_N"] < threshold
-    f_x = [(r.t_s, r.value[0]) for r in records if isinstance(r, SignalRecord)
+    f_x = {round(r.t_s / tick_s): r.value[0] for r in records if isinstance(r, SignalRecord)
            and r.agent == "giver" and r.name == "wrench_ee_N"
-           and t_hold < r.t_s <= release.t_s]
+           and t_hold < r.t_s <= release.t_s + 1e-9}
     assert len(f_x) > 10, "no force samples in the hold"
-    beyond = [t for t, f in f_x if f < threshold]
-    # samples come at the FSM rate, 1 ms after the tick they follow; allow that millisecond
-    assert all(release.t_s - t <= tick_s + 1e-3 + 1e-9 for t in beyond), (
-        release.t_s, threshold, [(t, f) for t, f in f_x if t >= min(beyond, default=0.0)])
+    k_release = round(release.t_s / tick_s)
+    assert f_x[k_release] == pytest.approx(s["release_force_N"], abs=1e-3)
+    early = {k * tick_s: f for k, f in f_x.items() if k < k_release and f < threshold}
+    assert not early, (release.t_s, threshold, early)
 
 
 def test_receiver_never_comes_giver_keeps_holding():
