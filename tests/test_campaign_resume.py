@@ -97,6 +97,29 @@ def test_an_interrupted_campaign_resumes_with_every_trial_exactly_once(tmp_path)
                                    for o in sorted({t["outcome"] for t in got})}
 
 
+def test_ctrl_c_of_a_ray_campaign_stops_it_and_the_resume_runs_each_trial_once(tmp_path):
+    """Ctrl-C of a campaign on a local Ray instance (its tasks cancelled, Ray shut down, exit
+    130, the resume command printed), then --resume with the process pool: 8 records,
+    indices 0..7 once each, equal to the trials run without interruption."""
+    pytest.importorskip("ray")
+    path = scenario(tmp_path, wall_delay_s=0.5)
+    out = tmp_path / "c"
+    trials = out / "trials.jsonl"
+    proc = start_cli(["campaign", str(path), "--trials", "8", "--workers", "1", "--seed", "5",
+                      "--executor", "ray", "--out", str(out)])
+    wait_for_lines(trials, 2, proc, timeout_s=240)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert f"resume with: fsm-handover campaign --resume {out}" in err
+    n_stopped = len(read_trials(trials))
+    assert 2 <= n_stopped < 8
+    assert main(["campaign", "--resume", str(out), "--workers", "2"]) in (0, 1)
+    got = [json.loads(line) for line in trials.read_text().splitlines()]
+    assert [t["index"] for t in got] == list(range(8))
+    assert [strip(t) for t in got] == expected(path, 8, seed=5)
+
+
 def test_resume_refuses_a_different_plan_or_scenario(tmp_path, capsys):
     """--resume with another trial count, another override, or after the scenario file
     changed: exit 2, naming what differs; nothing is run."""
