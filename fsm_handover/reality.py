@@ -306,20 +306,25 @@ def agent_view(sc):
 # -------------------------------------------------------------------- friction models
 
 
+_P1, _P2, _P3 = (np.asarray(a, dtype=float) for a in PANDA_PHI)
+_P_REST = _P1 / (1.0 + np.exp(-_P2 * _P3))  # each joint's sigmoid at rest, taken off
+_EXP_MAX = 700.0  # exp beyond it overflows; the sigmoid there is 0 to double precision
+
+
 def panda_friction(dq: np.ndarray, factor: np.ndarray) -> np.ndarray:
     """Gaz et al. 2019 joint friction torque [Nm] at joint velocities ``dq`` [rad/s] (7,),
     each joint's term multiplied by ``factor`` (7,); zero at rest."""
-    p1, p2, p3 = (np.asarray(a) for a in PANDA_PHI)
-    with np.errstate(over="ignore"):
-        tau = p1 / (1.0 + np.exp(-p2 * (dq + p3))) - p1 / (1.0 + np.exp(-p2 * p3))
+    tau = _P1 / (1.0 + np.exp(np.minimum(-_P2 * (dq + _P3), _EXP_MAX))) - _P_REST
     return factor * tau
+
+
+_UR3_C = np.asarray(UR3_FRICTION["coulomb_Nm"], dtype=float)
+_UR3_B = np.asarray(UR3_FRICTION["viscous_Nms"], dtype=float)
 
 
 def ur3_friction(dq: np.ndarray, factor: np.ndarray) -> np.ndarray:
     """The stated UR3 friction torque [Nm] (:data:`UR3_FRICTION`) at ``dq`` [rad/s] (6,)."""
-    c = np.asarray(UR3_FRICTION["coulomb_Nm"])
-    b = np.asarray(UR3_FRICTION["viscous_Nms"])
-    return factor * (c * np.tanh(dq / UR3_FRICTION["v_s_radps"]) + b * dq)
+    return factor * (_UR3_C * np.tanh(dq / UR3_FRICTION["v_s_radps"]) + _UR3_B * dq)
 
 
 FRICTION_MODELS = {"panda": panda_friction, "ur3": ur3_friction}

@@ -121,6 +121,7 @@ class PybulletRobot:
             raise BackendError(f"{self.name}: joint reality for {reality.n} joints, arm has "
                                f"{self.n_joints}")
         self._reality = reality
+        self._dq_true: tuple[float, np.ndarray] | None = None
         self._apply = self._apply_torque_real
 
     # -- RobotInterface -------------------------------------------------------------------
@@ -141,7 +142,9 @@ class PybulletRobot:
         q = np.array([s[0] for s in st])
         dq = np.array([s[1] for s in st])
         if self._reality is not None:
-            q, dq, tau = self._reality.measure(self._clock(), q, dq)
+            t = self._clock()
+            self._dq_true = (t, dq)  # the true velocity the friction of this step acts at
+            q, dq, tau = self._reality.measure(t, q, dq)
         if self.reflex is None and self.mode == "torque":
             self._check_reflex(dq)
         if self._reality is not None:
@@ -259,8 +262,13 @@ class PybulletRobot:
     def _apply_torque_real(self) -> None:
         dq = None
         if self._reality.has_friction:
-            st = p.getJointStates(self.body_id, self._arm, physicsClientId=self._cid)
-            dq = np.array([s[1] for s in st])
+            read = self._dq_true
+            self._dq_true = None  # used once: a state restored since the read is read again
+            if read is not None and read[0] == self._clock():  # read since the last step
+                dq = read[1]
+            else:
+                st = p.getJointStates(self.body_id, self._arm, physicsClientId=self._cid)
+                dq = np.array([s[1] for s in st])
         p.setJointMotorControlArray(
             self.body_id,
             self._arm,
@@ -291,6 +299,7 @@ class PybulletRobot:
             raise BackendError(f"{self.name}: q must have shape ({self.n_joints},), got {q.shape}")
         for j, v in zip(self._arm, q, strict=True):
             p.resetJointState(self.body_id, j, float(v), 0.0, physicsClientId=self._cid)
+        self._dq_true = None
         if gripper_width_m is not None:
             reset_width = getattr(self._gripper, "reset_width", None)
             if reset_width is None:
