@@ -152,18 +152,25 @@ def _group_rows(plan: dict[str, Any], trials: Sequence[dict[str, Any]]):
         yield g, ts, wins, lo, hi
 
 
+def _panels(n: int, size_in: tuple[float, float]) -> tuple[Any, list[Any]]:
+    """A figure of ``n`` panels of ``size_in`` inches, three to a row (the rest hidden)."""
+    cols = min(3, n)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(size_in[0] * cols, size_in[1] * rows),
+                             squeeze=False)
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    return fig, list(axes.flat[:n])
+
+
 def _curves(plan: dict[str, Any], trials: Sequence[dict[str, Any]], path: Path) -> str:
     """Success rate with its 95 % interval against the swept value, one panel per swept
     key (in the order swept; with several, the other keys at the scenario's value); a key
     whose values are all numbers has a numeric axis, any other its values in order."""
     rows = list(_group_rows(plan, trials))
     keys = list(dict.fromkeys(k for g in plan["groups"] for k in g["params"]))
-    cols = min(3, len(keys))
-    nrows = -(-len(keys) // cols)
-    fig, axes = plt.subplots(nrows, cols, figsize=(5.5 * cols, 3.6 * nrows), squeeze=False)
-    for ax in axes.flat[len(keys):]:
-        ax.set_visible(False)
-    for ax, key in zip(axes.flat, keys, strict=False):
+    fig, axes = _panels(len(keys), (5.5, 3.6))
+    for ax, key in zip(axes, keys, strict=False):
         mine = [r for r in rows if key in r[0]["params"]]
         labels = [str(g["params"][key]) for g, *_ in mine]
         try:
@@ -173,8 +180,7 @@ def _curves(plan: dict[str, Any], trials: Sequence[dict[str, Any]], path: Path) 
         rate = np.array([w / len(ts) if ts else np.nan for _, ts, w, _, _ in mine])
         lo = np.array([r[3] for r in mine])
         hi = np.array([r[4] for r in mine])
-        # clipped at 0: the interval's rounding can put a bound 1e-17 past the rate (0 of 3)
-        yerr = np.clip([100 * (rate - lo), 100 * (hi - rate)], 0.0, None)
+        yerr = [100 * (rate - lo), 100 * (hi - rate)]  # wilson_interval keeps rate in [lo, hi]
         ax.errorbar(x, 100 * rate, yerr=yerr, fmt="o-", capsize=4, color="tab:blue",
                     label="success (95 % CI)")
         ax.set_xticks(x, labels)
@@ -212,12 +218,8 @@ def _outcome_bars(plan: dict[str, Any], trials: Sequence[dict[str, Any]]) -> str
 
 def _distributions(fields: dict[str, list[float]]) -> str:
     names = list(fields)
-    cols = min(3, len(names))
-    rows = -(-len(names) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 2.8 * rows), squeeze=False)
-    for ax in axes.flat[len(names):]:
-        ax.set_visible(False)
-    for ax, name in zip(axes.flat, names, strict=False):
+    fig, axes = _panels(len(names), (4.2, 2.8))
+    for ax, name in zip(axes, names, strict=False):
         v = np.asarray(fields[name])
         ax.hist(v, bins=min(30, max(5, v.size // 3)), color="tab:blue", alpha=0.8)
         ax.axvline(float(np.median(v)), color="k", ls="--", lw=1)
