@@ -45,3 +45,17 @@ def test_sweep_rejects_non_scalar_keys(example):
         parse_sweep("tilt=1,2", sc)
     with pytest.raises(ConfigError, match="expects KEY=V1,V2"):
         parse_sweep("seed", sc)
+
+
+def test_the_reach_watch_is_a_scenario_key():
+    """`states.reach_watch_moved_m` turns the reach's object watch on (its `moved` edge
+    leads back to tracking); by default the reach does not watch."""
+    from fsm_handover.scenarios.h2r.build import build_receiver_machine_for
+
+    def reach_of(sets):
+        m = build_receiver_machine_for(load_scenario(EXAMPLE, sets))
+        assert ("reach", "moved") in m.table
+        return m.states["reach"].moved_m
+
+    assert reach_of([]) is None
+    assert reach_of(["states.reach_watch_moved_m=0.05"]) == 0.05

@@ -94,7 +94,7 @@ def build_receiver_machine_for(sc: HumanToRobotScenario) -> Any:
         "track": {"speed_mps": st.still_speed_mps, "hold_s": st.still_hold_s,
                   "lost_after_s": st.lost_after_s},
         "reach": {"pre_m": st.pre_grasp_m, "approach_speed_mps": st.approach_speed_mps,
-                  "timeout_s": st.reach_timeout_s},
+                  "timeout_s": st.reach_timeout_s, "moved_m": st.reach_watch_moved_m},
         "take_load": {"lift_m": st.lift_m, "load_fraction": st.load_fraction,
                       "timeout_s": st.take_load_timeout_s},
     }

@@ -139,6 +139,10 @@ class H2RStatesCfg:
     pre_grasp_m: float = spec(0.05, lo=0.0, hi=0.3)
     approach_speed_mps: float = spec(0.15, lo=0.005, hi=0.5)
     reach_timeout_s: float = spec(8.0, lo=0.5, hi=60.0)
+    reach_watch_moved_m: float | None = spec(
+        None, lo=0.01, hi=1.0, doc="the reach watches the object and ends `moved` when it is "
+        "this far from the planned grasp point (3 frames in a row); none: not watched (the "
+        "colour tracker's estimate of an object the arm hides jumps by up to 17 cm)")
     lift_m: float = spec(0.04, lo=0.0, hi=0.2)
     load_fraction: float = spec(0.7, lo=0.05, hi=2.0)
     take_load_timeout_s: float = spec(5.0, lo=0.5, hi=60.0)
