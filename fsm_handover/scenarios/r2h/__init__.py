@@ -172,7 +172,8 @@ class RobotToHuman(ScenarioKind):
     def describe(self, sc: RobotToHumanScenario) -> str:
         r = sc.human.region
         return (f"seed {sc.seed}, shaft {sc.scene.shaft}, person {sc.human.behaviour} in "
-                f"{list(r.xyz_min_m)}..{list(r.xyz_max_m)}, detectors "
+                f"{list(r.xyz_min_m)}..{list(r.xyz_max_m)}"
+                f"{'' if r.part == 'all' else f' ({r.part})'}, detectors "
                 f"{sc.perception.detector.name} + {sc.perception.hand.name}")
 
     def summary_lines(self, s: Mapping[str, Any]) -> list[str]:

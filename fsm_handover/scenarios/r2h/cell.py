@@ -41,13 +41,28 @@ def _u(rng: np.random.Generator, lo_hi: tuple[float, float]) -> float:
     return float(rng.uniform(lo, hi)) if hi > lo else float(lo)
 
 
+def region_box_m(region) -> tuple[np.ndarray, np.ndarray]:
+    """The low and high corners [m] (world) of the box the person's hand point is drawn in:
+    the region's, or the half of it that ``region.part`` names."""
+    a, b = np.array(region.xyz_min_m, dtype=float), np.array(region.xyz_max_m, dtype=float)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    if region.part != "all":
+        axis, half = "xyz".index(region.part[0]), region.part[2:]
+        mid = 0.5 * (lo[axis] + hi[axis])
+        if half == "low":
+            hi[axis] = mid
+        else:
+            lo[axis] = mid
+    return lo, hi
+
+
 def draw_r2h(sc: RobotToHumanScenario, seed: int) -> R2HDraw:
     """The scene, the person's place and its behaviour's parameters from ``seed``."""
     scene = draw_episode(sc, seed)
     rng = np.random.default_rng([seed, 15])
     h = sc.human
-    lo, hi = np.array(h.region.xyz_min_m), np.array(h.region.xyz_max_m)
-    place = tuple(float(v) for v in rng.uniform(np.minimum(lo, hi), np.maximum(lo, hi)))
+    lo, hi = region_box_m(h.region)
+    place = tuple(float(v) for v in rng.uniform(lo, hi))
     side = 1.0 if rng.random() < 0.5 else -1.0
     taker = TakerConfig(
         behaviour=h.behaviour,
@@ -105,4 +120,5 @@ def region_centre_base_m(sc: RobotToHumanScenario) -> np.ndarray:
     return (inv_T(T_wb) @ np.array([*c, 1.0]))[:3]
 
 
-__all__ = ["R2HDraw", "T_world_place", "cell_config", "draw_r2h", "region_centre_base_m"]
+__all__ = ["R2HDraw", "T_world_place", "cell_config", "draw_r2h", "region_box_m",
+           "region_centre_base_m"]

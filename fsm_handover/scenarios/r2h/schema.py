@@ -83,12 +83,18 @@ class R2HSceneCfg:
     shaft_margin_m: float = spec(0.03, lo=0.0, hi=0.2, doc="shaft placement margin in the box")
 
 
+REGION_PARTS = ("all", "x_low", "x_high", "y_low", "y_high", "z_low", "z_high")
+
+
 @dataclass(frozen=True)
 class RegionCfg:
     """Where the person's hand comes to: a point drawn uniformly in this box (world) [m]."""
 
     xyz_min_m: tuple[float, float, float] = (0.78, -0.22, 0.26)
     xyz_max_m: tuple[float, float, float] = (0.92, 0.18, 0.40)
+    part: Literal[REGION_PARTS] = spec(  # type: ignore[valid-type]
+        "all", doc="the half of the box the point is drawn in, along a world axis (a sweepable "
+        "hand region: e.g. y_low / y_high, the person's left / right of the robot)")
 
 
 @dataclass(frozen=True)
