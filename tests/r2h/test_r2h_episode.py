@@ -102,13 +102,27 @@ def test_each_behaviour_ends_as_it_sets_up(behaviour):
 
 @pytest.mark.slow
 def test_steady_campaign_hands_over_nearly_always(tmp_path):
-    """20 steady trials with random hand places: at least 19 successes, and across all of
-    them no drop, no premature release, no robot-person contact (the issue's 100-trial
-    target at 95 % in small)."""
+    """The issue's protocol: 100 steady trials with random hand places, at least 95
+    successes, and no drop, no premature release, no robot-person contact."""
     from fsm_handover import run_campaign
 
-    s = run_campaign(str(EXAMPLE), trials=20, workers=1, seed=100, out_dir=tmp_path)
+    s = run_campaign(str(EXAMPLE), trials=100, workers=2, seed=15, out_dir=tmp_path)
     assert s["success_rate"] >= 0.95, s["outcomes"]
     assert s["drops"] == 0
     assert s["premature_releases"] == 0
     assert s["robot_human_contact_trials"] == 0
+
+
+@pytest.mark.slow
+def test_every_behaviour_in_a_20_trial_group_fails_safe(tmp_path):
+    """20 trials per behaviour: across all of them no drop, no premature release, no
+    robot-person contact; a person who never takes it leaves it held (`not_taken`)."""
+    from fsm_handover import run_campaign
+
+    s = run_campaign(str(EXAMPLE), trials=20, workers=2, seed=16, out_dir=tmp_path,
+                     sweep=f"human.behaviour={','.join(BEHAVIOURS)}")
+    assert s["drops"] == 0
+    assert s["premature_releases"] == 0
+    assert s["robot_human_contact_trials"] == 0
+    never = next(g for g in s["groups"] if g["params"]["human.behaviour"] == "never_takes")
+    assert set(never["outcomes"]) == {"not_taken"}
