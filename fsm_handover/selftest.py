@@ -18,6 +18,11 @@ headline                  short (CI) / ``--slow``     targets
 ``h2r_tilt``              5 / 100 trials per tilt     per tilt: success >= 90 %, no trial
                           0, 30, 60, 90, random       touching the human, median detection
                                                       to grasp <= 5 s (simulated)
+``r2h_steady``            2 / 100 trials, random      success >= 95 %, no drop, no premature
+                          hand places (``lab``)       release, no robot-person contact, no
+                                                      true pull over ``pull_bound_N``
+``r2h_behaviours``        1 / 20 trials per           the same safety figures per behaviour
+                          behaviour (``lab``)         (the rates reported, no target)
 ``control_tick``          ``--quick`` / full run of   every control tick < 1 ms (the 1 kHz
                           benchmarks/control_tick.py  period), real-time factor of the
                                                       two-arm cell > 1
@@ -129,8 +134,21 @@ LAB_H2R_TARGETS = (
     Target("trials touching the human", "= 0", lambda g: g["human_contact_trials"],
            lambda v: v == 0),
 )
+# the robot-to-human issue's targets (the example runs under `lab`): the steady person's rate,
+# and for every behaviour the safety figures whatever its rate
+R2H_SAFETY_TARGETS = (
+    _count("drops", ("drop",)),
+    _count("premature releases", ("premature_release",)),
+    _count("trials touching the human", ("unsafe_contact",)),
+    _count("pulls over the bound (true force)", ("excess_force",)),
+)
+R2H_TARGETS = (_success(0.95), *R2H_SAFETY_TARGETS)
+R2H_BEHAVIOURS = ("human.behaviour=steady,hesitant,weak_then_strong,sideways,"
+                  "takes_and_lets_go,never_takes")
+
 #: the safety figures among the targets (what a short campaign holds whatever its rate)
-SAFETY = ("drops", "premature releases", "tugs of war (true force)", "trials touching the human")
+SAFETY = ("drops", "premature releases", "tugs of war (true force)", "trials touching the human",
+          "pulls over the bound (true force)")
 
 HEADLINES = (
     Headline("shaft_csi", "shaft_handover_csi.yaml", SHAFT_TARGETS, 5, 50, 2024, 7,
@@ -145,6 +163,9 @@ HEADLINES = (
              LAB + ROUGH_BOX),
     Headline("h2r_tilt_lab", "human_to_robot.yaml", LAB_H2R_TARGETS, 2, 100, 1, 1, LAB,
              sweep=TILTS),
+    Headline("r2h_steady", "robot_to_human.yaml", R2H_TARGETS, 2, 100, 5, 15),
+    Headline("r2h_behaviours", "robot_to_human.yaml", R2H_SAFETY_TARGETS, 1, 20, 5, 16,
+             sweep=R2H_BEHAVIOURS),
 )
 
 
