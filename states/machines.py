@@ -90,7 +90,7 @@ def giver_machine(sc: ShaftScenario, *, plan_exchange: State | None = None) -> S
         WaitGripper("recover", "open"),
         Transport("transport", timeout_s=30.0),
         Hold("hold", timeout_s=h.hold_timeout_s),
-        Release("release"),
+        Release("release", clear_m=h.release_clear_m),
         Retreat("retreat"),
     ]
     table = {

@@ -519,6 +519,27 @@ def test_hold_rebiases_at_standstill_and_never_releases_meanwhile():
     assert rec.transitions[-1].outcome == "pulled"
 
 
+def test_release_with_a_clearance_leaves_before_the_gripper_is_fully_open():
+    """`handover.release_clear_m`: the release settles as soon as the fingers stand that much
+    wider than they held the shaft, while the gripper still opens; without it (the
+    robot-to-robot default) only once it is fully open and still."""
+    from dataclasses import replace
+
+    def opening(ctx, k):  # 2.4 cm held, opening at 0.1 m/s to 8 cm
+        ctx.robot.gripper.width_m = min(0.08, 0.024 + 0.001 * k)
+
+    for clear, want_w in ((0.02, 0.044), (None, 0.08)):
+        sc = replace(SC, handover=replace(SC.handover, release_clear_m=clear))
+        machine = giver_machine(sc)
+        ctx = make_ctx("giver")
+        ctx.robot.gripper.width_m = 0.024
+        rec = TraceRecorder()
+        enter(machine, ctx, "release", rec)
+        r = run_until(machine, ctx, rec, opening)
+        assert (r.source, r.outcome, r.target) == ("release", "settled", "retreat")
+        assert ctx.robot.gripper.width_m == pytest.approx(want_w, abs=1.5e-3), clear
+
+
 def test_approach_stands_still_while_rebiasing_then_moves():
     """The receiver's approach holds its pose while the bias is re-estimated, then moves
     along z_e; a contact force during the re-estimation is not a contact."""

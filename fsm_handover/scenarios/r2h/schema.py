@@ -70,6 +70,12 @@ class R2HHandoverCfg:
                                                          "long after the release")
     slip_limit_m: float = spec(0.01, lo=0.0, hi=0.2, doc="judge: most slip in the hand")
     pull_bound_N: float = spec(25.0, lo=1.0, hi=500.0, doc="judge: true force on the hand")
+    release_clear_m: float | None = spec(
+        0.02, lo=0.001, hi=0.08,
+        doc="the giver's release ends (and its retreat starts) once the fingers stand "
+        "this much wider than they held the shaft, before the gripper is fully open: a "
+        "partner drawing the shaft out through them brings no wider part to them first; "
+        "none: once fully open and still")
 
 
 @dataclass(frozen=True)

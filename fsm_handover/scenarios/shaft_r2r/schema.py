@@ -110,6 +110,12 @@ class HandoverCfg:
     tug_of_war_N: float = spec(40.0, lo=1.0, hi=500.0)
     marker_timeout_s: float = spec(45.0, lo=0.1, hi=600.0)
     hold_timeout_s: float = spec(30.0, lo=0.1, hi=600.0)
+    release_clear_m: float | None = spec(
+        None, lo=0.001, hi=0.08,
+        doc="the giver's release ends (and its retreat starts) once the fingers stand "
+        "this much wider than they held the shaft, before the gripper is fully open: a "
+        "partner drawing the shaft out through them brings no wider part to them first; "
+        "none: once fully open and still")
     rebias_s: float = spec(
         0.2, lo=0.0, hi=5.0,
         doc="standstill window re-estimating the observer's bias (giver entering hold, "
