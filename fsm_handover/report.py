@@ -170,7 +170,7 @@ def _curves(plan: dict[str, Any], trials: Sequence[dict[str, Any]], path: Path) 
     rows = list(_group_rows(plan, trials))
     keys = list(dict.fromkeys(k for g in plan["groups"] for k in g["params"]))
     fig, axes = _panels(len(keys), (5.5, 3.6))
-    for ax, key in zip(axes, keys, strict=False):
+    for ax, key in zip(axes, keys, strict=True):
         mine = [r for r in rows if key in r[0]["params"]]
         labels = [str(g["params"][key]) for g, *_ in mine]
         try:
@@ -219,7 +219,7 @@ def _outcome_bars(plan: dict[str, Any], trials: Sequence[dict[str, Any]]) -> str
 def _distributions(fields: dict[str, list[float]]) -> str:
     names = list(fields)
     fig, axes = _panels(len(names), (4.2, 2.8))
-    for ax, name in zip(axes, names, strict=False):
+    for ax, name in zip(axes, names, strict=True):
         v = np.asarray(fields[name])
         ax.hist(v, bins=min(30, max(5, v.size // 3)), color="tab:blue", alpha=0.8)
         ax.axvline(float(np.median(v)), color="k", ls="--", lw=1)

@@ -8,19 +8,11 @@ from pathlib import Path
 
 import dice_kind  # noqa: F401 - registers the `dice` kind
 import pytest
+from run_fields import strip
 
-from fsm_handover.campaign import RUN_FIELDS, run_campaign
+from fsm_handover.campaign import run_campaign
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-
-
-def strip(obj):
-    """``obj`` without the run fields (wall times, executor), at any depth."""
-    if isinstance(obj, dict):
-        return {k: strip(v) for k, v in obj.items() if k not in RUN_FIELDS}
-    if isinstance(obj, list):
-        return [strip(v) for v in obj]
-    return obj
 
 
 def campaign_files(out: Path) -> tuple[list, dict]:

@@ -12,11 +12,11 @@ from pathlib import Path
 
 import dice_kind  # noqa: F401 - registers the `dice` kind
 import pytest
+from run_fields import strip
 from test_report import CHROMIUM, check_page
 
 from fsm_handover import report
 from fsm_handover.campaign import (
-    RUN_FIELDS,
     campaign_plan,
     campaign_summary,
     read_trials,
@@ -38,14 +38,6 @@ def at(d: dict, key: str):
     for part in key.split("."):
         d = d[part]
     return d
-
-
-def strip(obj):
-    if isinstance(obj, dict):
-        return {k: strip(v) for k, v in obj.items() if k not in RUN_FIELDS}
-    if isinstance(obj, list):
-        return [strip(v) for v in obj]
-    return obj
 
 
 def test_two_sweeps_are_one_key_at_a_time_with_the_others_at_the_scenarios_value():
