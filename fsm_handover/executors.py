@@ -66,14 +66,21 @@ def _pool_pass(trial_fn: Callable[[Any], dict[str, Any]], jobs: Sequence[Any],
                              initializer=_ignore_sigint)
     in_flight: dict[Future, int] = {}
     broken: list[int] = []
+    dead = False  # the pool refused a submission: a worker died since the last wait
     try:
         while pending or in_flight:
             while pending and len(in_flight) < workers and not broken:
                 pos = pending.pop()
-                in_flight[ex.submit(trial_fn, jobs[pos])] = pos
+                try:
+                    in_flight[ex.submit(trial_fn, jobs[pos])] = pos
+                except BrokenProcessPool:
+                    pending.append(pos)  # not started: the next pass runs it
+                    dead = True
+                    break
             if not in_flight:
                 break
-            finished, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+            finished = set(in_flight) if dead else wait(in_flight,
+                                                         return_when=FIRST_COMPLETED)[0]
             for fut in finished:
                 pos = in_flight.pop(fut)
                 exc = fut.exception()
@@ -83,7 +90,7 @@ def _pool_pass(trial_fn: Callable[[Any], dict[str, Any]], jobs: Sequence[Any],
                     crashed(pos, _describe(exc))
                 else:
                     done(pos, fut.result())
-            if broken:  # the rest of the in-flight futures fail the same way at once
+            if broken or dead:  # the rest of the in-flight futures fail the same way at once
                 for fut, pos in list(in_flight.items()):
                     exc = fut.exception()
                     if exc is None:
