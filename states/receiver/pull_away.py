@@ -6,6 +6,12 @@ from the base): there the joint rates that a straight line needs grow without bo
 joint friction and a lagging reference the arm would hit its velocity reflex
 (``pull.shortened`` records the travel).
 
+Where the pull's end lies beyond :data:`LOAD_CHECK_MARGIN` of that reach, the arm then comes
+back along the same line to that margin (at most half the travel, ``pull.backed_off``) before
+it judges the load: near the elbow singularity the estimate along the stretched arm is
+ill-conditioned, and a light shaft's weight vanishes into the dead zone while the
+admittance follows the false force (lab seed 3138027851 of the CSI example).
+
 While the giver still holds, the pull stretches both admittances and the estimated force
 along z_e grows with the travel; once the giver has let go it no longer depends on the
 motion and settles at the shaft's weight. ``holding`` when, after a pull was felt
@@ -25,6 +31,12 @@ from fsm_handover.states.motion import current_pose, reachable_travel_m
 
 S_R = (1.0,) * 6
 LOST_WIDTH_M = 0.006
+LOAD_CHECK_MARGIN = 0.92
+"""Fraction of the arm's longest shoulder-to-wrist distance within which the receiver judges
+the load. Measured on the pull of lab seed 3138027851 (CSI, true load 4.3 N): the smallest
+singular value of the Jacobian fell from 0.17 at 0.79 of the reach to 0.10 at 0.94 and 0.05 at
+0.98; the raw estimate of the load along z_e averaged 4.6 N between 0.80 and 0.90, 3.9 N
+between 0.90 and 0.96 and 3.0 N beyond 0.97 (0 at 0.99, under the 3 N dead zone)."""
 
 
 class PullAway(State):
@@ -40,6 +52,7 @@ class PullAway(State):
                                                               pull_felt_N, carry_min_N)
         self._pulled = False
         self._window: list[tuple[float, float]] = []
+        self._back: tuple[MotionGoal, str] | None = None  # come back to judge the load
 
     def on_enter(self, ctx: Any) -> None:
         T = current_pose(ctx)
@@ -47,6 +60,17 @@ class PullAway(State):
         travel = reachable_travel_m(ctx.control.model, ctx.robot.read().q_rad, -T[:3, 2], want)
         if travel < want:
             ctx.note("pull.shortened", f"{travel:.3f} m of {want:.3f} m (arm reach)")
+        check = reachable_travel_m(ctx.control.model, ctx.robot.read().q_rad, -T[:3, 2], want,
+                                   margin=LOAD_CHECK_MARGIN)
+        self._back = None
+        if check < travel:
+            at = max(check, 0.5 * travel)
+            B = T.copy()
+            B[:3, 3] -= T[:3, 2] * at
+            self._back = (MotionGoal(B, S=S_R, mode="compliant", label="pull_back",
+                                     v_max_mps=ctx.cfg.handover.pull_speed_mps),
+                          f"{travel - at:.3f} m back to {at:.3f} m (load check within "
+                          f"{LOAD_CHECK_MARGIN:.2f} of the arm reach)")
         T[:3, 3] -= T[:3, 2] * travel
         ctx.control.set_goal(MotionGoal(T, S=S_R, mode="compliant", label="pull",
                                         v_max_mps=ctx.cfg.handover.pull_speed_mps))
@@ -60,10 +84,16 @@ class PullAway(State):
         f_z = float(ctx.control.wrench_ee[2])
         ctx.blackboard["peak_pull_N"] = max(ctx.blackboard["peak_pull_N"], f_z)
         self._pulled = self._pulled or f_z > self.felt
+        if self._back is not None and ctx.control.trajectory_done:
+            # the pull is over beyond the load-check margin: come back within it first
+            (back, why), self._back = self._back, None
+            ctx.note("pull.backed_off", why)
+            ctx.control.set_goal(back)
+            return None
         if not (self._pulled and ctx.control.trajectory_done):
             return None
         self._window.append((ctx.t_s, f_z))
-        while self._window and ctx.t_s - self._window[0][0] > self.settle_s:
+        while self._window and ctx.t_s - self._window[0][0] > self.settle_s + 1e-9:
             self._window.pop(0)
         values = [f for _, f in self._window]
         spanned = ctx.t_s - self._window[0][0] >= self.settle_s - 1e-9

@@ -2,17 +2,22 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
 from fsm_handover.controllers import RobotModel
 from fsm_handover.controllers.assets_path import panda_urdf_path
+from fsm_handover.scenarios import validate_scenario
+from fsm_handover.sim_backends.base import JointState
 from fsm_handover.states.motion import (
     SHOULDER_FRAME,
     WRIST_FRAME,
     reachable_travel_m,
     shoulder_wrist_max_m,
 )
+from fsm_handover.states.receiver.pull_away import LOAD_CHECK_MARGIN, PullAway
 
 
 @pytest.fixture(scope="module")
@@ -51,3 +56,64 @@ def test_travel_stops_on_the_margin_sphere(model):
     q_straight = q.copy()
     q_straight[3] = -0.4
     assert reachable_travel_m(model, q_straight, up, 0.2) == 0.0
+
+
+def test_a_pull_that_ends_near_the_singularity_comes_back_to_judge_the_load(model):
+    """A pull whose end lies beyond the load-check margin first comes back along its line to
+    that margin (no further than half the travel) and only there judges the load: no
+    ``holding`` while the end pose's ill-conditioned estimate is read, then ``holding`` on a
+    steady load after the way back. A pull that stays within the margin has no way back."""
+    sc = validate_scenario({"kind": "shaft_r2r"})
+
+    def run(q: np.ndarray) -> tuple[list, list, list[str | None]]:
+        T0 = model.fk(q)
+        notes: list = []
+        control = SimpleNamespace(model=model, goals=[], trajectory_done=False,
+                                  wrench_ee=np.zeros(6),
+                                  status=SimpleNamespace(T_base_ee=T0, observer=SimpleNamespace(
+                                      wrench_ee_raw=np.zeros(6))))
+        control.set_goal = control.goals.append
+        ctx = SimpleNamespace(
+            cfg=sc, control=control, blackboard={}, t_s=0.0,
+            note=lambda key, text: notes.append((key, text)),
+            robot=SimpleNamespace(gripper=SimpleNamespace(width_m=0.046),
+                                  read=lambda: JointState(q, np.zeros(7), np.zeros(7))))
+        st = PullAway()
+        st.on_enter(ctx)
+        outcomes: list[str | None] = []
+        started = {1: 0}  # each motion lasts 50 ticks: goal count -> tick it was set
+        for k in range(300):
+            started.setdefault(len(control.goals), k)
+            control.trajectory_done = k - started[len(control.goals)] >= 50
+            control.wrench_ee = np.array([0, 0, 5.0 if k < 40 else 2.0, 0, 0, 0])
+            outcomes.append(st.step(ctx))
+            ctx.t_s += 0.01
+            if outcomes[-1] is not None:
+                break
+        return control.goals, notes, outcomes
+
+    # wrist near the reach: the pull is shortened, and its end lies beyond the check margin
+    q = np.array([0.07, 0.02, -0.05, -1.73, -0.04, 1.66, 2.38])
+    goals, notes, outcomes = run(q)
+    assert [g.label for g in goals] == ["pull", "pull_back"]
+    assert [n[0] for n in notes] == ["pull.shortened", "pull.backed_off"]
+    z = model.fk(q)[:3, 2]
+    start = model.fk(q)[:3, 3]
+    pulled = float((start - goals[0].T_base_goal[:3, 3]) @ z)
+    back_at = float((start - goals[1].T_base_goal[:3, 3]) @ z)
+    assert 0.5 * pulled - 1e-9 <= back_at < pulled
+    # where it comes back to, the wrist is within the check margin (or at half the travel)
+    check = reachable_travel_m(model, q, -z, 1.0, margin=LOAD_CHECK_MARGIN)
+    assert back_at == pytest.approx(max(check, 0.5 * pulled))
+    # judged after the way back (set at tick 50, over at tick 101), not at the pull's end
+    assert outcomes[-1] == "holding"
+    assert len(outcomes) > 101
+
+    # an arm folded well within its reach: the plain pull, judged at its end
+    q_in = q.copy()
+    q_in[3] = -2.4
+    goals, notes, outcomes = run(q_in)
+    assert [g.label for g in goals] == ["pull"]
+    assert notes == []
+    assert outcomes[-1] == "holding"
+    assert len(outcomes) < 101
