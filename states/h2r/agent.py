@@ -252,6 +252,8 @@ class ReceiverAgent:
             self.dt_s,
         )
         self._imp = self._imp_stiff
+        self._kp = {id(self._imp_stiff): np.asarray(g.kp, dtype=float),
+                    id(self._imp_soft): np.asarray(g.kp, dtype=float) * s}
         # no dead zone; the wrench through the damped pseudo-inverse of J^T at the grip frame:
         # the object's weight acts off the grip point, and a force-only fit would fold its
         # moment into the force
@@ -266,6 +268,7 @@ class ReceiverAgent:
         # run-time state
         js = robot.read()
         self.q_ref = js.q_rad.copy()
+        self._q_meas = js.q_rad.copy()  # the last tick's measured joints
         self._dq_ref = np.zeros(6)
         self._mode = "hold"
         self._goal: ReachGoal | None = None
@@ -445,9 +448,18 @@ class ReceiverAgent:
         return self.robot.read()
 
     def set_compliant(self, on: bool) -> None:
-        """Soft (``compliant_scale`` of the gains) or stiff joint impedance."""
+        """Soft (``compliant_scale`` of the gains) or stiff joint impedance.
+
+        The switch is bumpless: the reference moves towards (or away from) the measured
+        joints so that the spring's torque ``K_p (q_ref - q)`` is the same under the new
+        gains. A hand that sags under a load it holds compliantly would otherwise be yanked
+        back by four times that torque when it stiffens (a lurch that the `lab` arm's joint
+        friction turns into a false 15 N on the hand: a `tug` at the start of the retract),
+        and would drop by the difference when it softens."""
         imp = self._imp_soft if on else self._imp_stiff
         if imp is not self._imp:
+            ratio = self._kp[id(self._imp)] / self._kp[id(imp)]
+            self.q_ref = self._q_meas + ratio * (self.q_ref - self._q_meas)
             imp.reset(self._imp.last_tau_Nm)
             self._imp = imp
 
@@ -503,6 +515,7 @@ class ReceiverAgent:
                               f"{q.shape}, dq {dq.shape}", key="joint_state")
         t = self.clock()
         self._tick += 1
+        self._q_meas = q
         mode = self._mode
         if mode == "reach" and self._goal is not None:
             if self._tick % self.ik_every == 0 or self._last_out is None:

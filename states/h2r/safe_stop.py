@@ -11,26 +11,46 @@ from fsm_handover.states.h2r._base import H2RState
 
 
 class SafeRetreat(H2RState):
-    """Open the hand and back away from where the hand is. Outcome ``done`` (or ``timeout``)."""
+    """Open the hand, holding still, then back away from where the hand is. Outcome ``done``
+    (or ``timeout``).
+
+    The arm moves only once the hand has opened (its joints settled, at least ``open_min_s``
+    [s] after the command, at most ``open_max_s``): a hand that backs away while its fingers
+    still close round the object drags it out of the person's grip, and the person, feeling
+    the pull, lets go (a drop of the robot's doing; 3 of 20 trials of the `lab` bottle at
+    30 deg tilt did so before)."""
 
     outcomes = ("done",)
 
     def __init__(self, name: str = "safe_retreat", *, back_m: float = 0.08,
-                 speed_mps: float = 0.15, timeout_s: float = 3.0) -> None:
+                 speed_mps: float = 0.15, open_min_s: float = 0.15, open_max_s: float = 1.0,
+                 timeout_s: float = 3.0) -> None:
         super().__init__(name, timeout_s=timeout_s)
         self.back_m, self.speed_mps = back_m, speed_mps
+        self.open_min_s, self.open_max_s = float(open_min_s), float(open_max_s)
+        self._moving = False
 
     def on_enter(self, ctx: AgentContext) -> None:
         io = ctx.robot
         io.perception_on(False)
         io.set_compliant(False)
+        io.hold()
         io.open_hand()
-        T = io.grip_pose()
-        io.move_linear(-self.back_m * np.asarray(T[:3, 0]) + np.array([0.0, 0.0, 0.02]),
-                       self.speed_mps)
+        self._moving = False
 
     def step(self, ctx: AgentContext) -> str | None:
-        return "done" if ctx.robot.reach_status().done else None
+        io = ctx.robot
+        if not self._moving:
+            waited = ctx.t_s - self.t_entered_s
+            if waited < self.open_min_s - 1e-9 or (waited < self.open_max_s - 1e-9
+                                                  and not io.hand_status().settled):
+                return None
+            T = io.grip_pose()
+            io.move_linear(-self.back_m * np.asarray(T[:3, 0]) + np.array([0.0, 0.0, 0.02]),
+                           self.speed_mps)
+            self._moving = True
+            return None
+        return "done" if io.reach_status().done else None
 
 
 class BackOff(SafeRetreat):

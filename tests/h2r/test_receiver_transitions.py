@@ -214,12 +214,13 @@ def _busy(io, ctx, t):
     io.status = ReachStatus("lift", 0.0, 0.0, 1.0, False, False)
 
 
-def _tugged(io, ctx, t):  # someone holds on: the force grows 40 N/s once the retract moves
+def _tugged(io, ctx, t):  # someone holds on: the force against the lift grows 40 N/s
     _busy(io, ctx, t)
-    io.force = (-40.0 * t, 0.0, -3.0)
+    io.force = (5.0, 0.0, -3.0 - 40.0 * t)
 
 
-def _retreat_done(io, ctx, t):
+def _retreat_done(io, ctx, t):  # the hand has opened, the motion has ended
+    io.hand = HandStatus(False, True, 0.0)
     io.status = ReachStatus("lift", 0.0, 0.0, 1.0, True, False)
 
 
@@ -297,6 +298,36 @@ def test_track_waits_while_the_object_is_out_of_reach():
     assert rec.outcome == "still"
 
 
+def test_safe_retreat_backs_away_only_once_the_hand_has_opened():
+    """SafeRetreat holds still while the hand opens: no motion while its fingers still move
+    (they would drag the object out of the person's grip), the back-away once they settle,
+    and after ``open_max_s`` even if they never do."""
+    moves = {}
+
+    def opening(io, ctx, t):
+        io.hand = HandStatus(False, t >= 0.4, 0.0 if t >= 0.4 else 2.0)
+        io.status = ReachStatus("lift", 0.0, 0.0, 1.0, True, False)
+        if "move_linear" in io.calls and "t" not in moves:
+            moves["t"] = t
+
+    rec, io, _ = run_state("safe_retreat", opening, 200)
+    assert rec.outcome == "done"
+    assert io.calls.index("open") < io.calls.index("move_linear")
+    assert moves["t"] == pytest.approx(0.41, abs=0.011)  # the first tick after settling
+
+    moves.clear()
+
+    def never_settles(io, ctx, t):
+        io.hand = HandStatus(False, False, 2.0)
+        io.status = ReachStatus("lift", 0.0, 0.0, 1.0, True, False)
+        if "move_linear" in io.calls and "t" not in moves:
+            moves["t"] = t
+
+    rec, io, _ = run_state("safe_retreat", never_settles, 200)
+    assert rec.outcome == "done"
+    assert moves["t"] == pytest.approx(1.01, abs=0.011)
+
+
 def test_back_off_opens_the_hand_and_keeps_watching_for_the_second_try():
     """BackOff opens the hand, backs away, leaves the camera on and forgets the old estimate;
     a second closing on nothing is a miss (one retry per episode)."""
@@ -336,3 +367,26 @@ def test_after_a_retry_track_waits_for_the_object_to_be_presented_again():
     assert rec.outcome == "timeout"
     rec, _, _ = run_state("track", presented, 150)
     assert rec.outcome == "still"
+
+
+def test_retract_takes_no_swing_of_the_estimate_for_a_tug():
+    """What the `lab` arm's estimate does while the retract moves, with nobody holding on: a
+    20 N swing against the motion for 20 ms (a joint that sticks as its reference starts), and
+    a 30 N change across it, are no tug; the retract ends ``done``. The same 20 N held against
+    the motion is one."""
+    def swing(io, ctx, t):
+        io.touch = HELD
+        io.status = ReachStatus("lift", 0.0, 0.0, 1.0, t > 0.5, False)
+        against = -20.0 if 0.1 <= t < 0.12 else 0.0
+        io.force = (30.0 * min(t, 0.3) / 0.3, 0.0, -3.0 + against)
+
+    rec, _, _ = run_state("retract", swing, 100)
+    assert rec.outcome == "done"
+
+    def held_on(io, ctx, t):
+        _busy(io, ctx, t)
+        io.force = (0.0, 0.0, -3.0 - (20.0 if t >= 0.1 else 0.0))
+
+    rec, _, ctx = run_state("retract", held_on, 100)
+    assert rec.outcome == "tug"
+    assert ctx.blackboard["tug_N"] == pytest.approx(20.0)
