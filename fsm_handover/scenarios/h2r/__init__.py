@@ -15,9 +15,10 @@ is :meth:`H2REpisode.finish`:
   not the robot's doing;
 - ``human_kept``: the person withdrew the object and still holds it, away from the robot
   (``withdraw``), and the robot's machine ended in a safe failure;
-- ``robot_dropped``: the robot pulled or pushed the object out of the person's hand (the
-  person let go on the pull it felt) and the object is not in the robot's hand: a drop of
-  the robot's doing;
+- ``robot_dropped``: the person let go in reaction to the robot (on the pull it felt, on the
+  load taken off its hand, or late after that) and the object lies on the floor, not in the
+  robot's hand: a drop of the robot's doing (a palm that lifts the object out of the
+  person's hand before the fingers hold it, then lets it slide off, is one);
 - otherwise the machine's failure (``lost_track``, ``unreachable``, ``tug``: the retract felt
   someone still hold the object and the robot held it, compliant, instead of pulling on;
   ``timeout_<state>``, ...),
@@ -48,6 +49,34 @@ OUTCOMES = ("success", "wrong_contact", "miss", "human_let_go_early", "human_kep
             "timeout_track", "timeout_reach", "timeout_grasp", "timeout_take_load",
             "timeout_retract", "episode_timeout", "fault")
 GRAVITY_MPS2 = 9.81
+
+
+def judge_outcome(*, fault: bool, touched: bool, machine_outcome: str | None, in_hand: bool,
+                  released: bool, release_reason: str | None, human_away_holding: bool,
+                  on_floor: bool, failure: str | None) -> str:
+    """The episode's outcome (module docstring) from the simulator's truth at its end: a
+    fault, a wrong contact, the machine's final outcome, whether the object is in the robot's
+    hand and off the floor, why the person let go (``early``, ``pulled``, ``load_taken``,
+    ``late``; None while it holds), whether it holds the object away from the robot, and
+    the machine's recorded ``state:reason`` failure."""
+    if fault:
+        return "fault"
+    if touched:
+        return "wrong_contact"
+    if machine_outcome == "done" and in_hand and released:
+        return "success"
+    if release_reason == "early" and not in_hand:
+        return "human_let_go_early"
+    if human_away_holding and machine_outcome == "failed":
+        return "human_kept"
+    if release_reason is not None and not in_hand and on_floor:
+        return "robot_dropped"  # the person let go because of the robot: pulled, load taken
+    if machine_outcome == "done":
+        return "miss"
+    if failure:
+        state, reason = failure.split(":", 1)
+        return {"dropped": "miss", "timeout": f"timeout_{state}"}.get(reason, reason)
+    return "episode_timeout"
 
 
 class H2REpisode(Episode):
@@ -156,26 +185,12 @@ class H2REpisode(Episode):
         released = not cell.truth.human_holding()
         bb = ctx.blackboard
         failure = bb.get("failure")
-        if agent.fault:
-            outcome = "fault"
-        elif self.human_contacts or self.wrong_contacts:
-            outcome = "wrong_contact"
-        elif outcome_fsm == "done" and in_hand and released:
-            outcome = "success"
-        elif cell.human.release_reason == "early" and not in_hand:
-            outcome = "human_let_go_early"
-        elif cell.human.holding and cell.human.phase == "away" and outcome_fsm == "failed":
-            outcome = "human_kept"
-        elif (cell.human.release_reason == "pulled" and not in_hand
-              and cell.truth.object_touches("floor")):
-            outcome = "robot_dropped"
-        elif outcome_fsm == "done":
-            outcome = "miss"
-        elif failure:
-            state, reason = failure.split(":", 1)
-            outcome = {"dropped": "miss", "timeout": f"timeout_{state}"}.get(reason, reason)
-        else:
-            outcome = "episode_timeout"
+        outcome = judge_outcome(
+            fault=bool(agent.fault), touched=bool(self.human_contacts or self.wrong_contacts),
+            machine_outcome=outcome_fsm, in_hand=in_hand, released=released,
+            release_reason=cell.human.release_reason,
+            human_away_holding=cell.human.holding and cell.human.phase == "away",
+            on_floor=cell.truth.object_touches("floor"), failure=failure)
         t_det, t_grasp = bb.get("t_detected_s"), bb.get("t_grasped_s")
         grip_err = None
         if bb.get("goal") is not None:
