@@ -6,9 +6,10 @@ from the base): there the joint rates that a straight line needs grow without bo
 joint friction and a lagging reference the arm would hit its velocity reflex
 (``pull.shortened`` records the travel).
 
-Where the pull's end lies beyond :data:`LOAD_CHECK_MARGIN` of that reach, the arm then comes
-back along the same line to that margin (at most half the travel, ``pull.backed_off``) before
-it judges the load: near the elbow singularity the estimate along the stretched arm is
+Where the pull's end lies beyond :data:`LOAD_CHECK_MARGIN` of that reach and the load check
+has not concluded there within a window (:data:`BACK_OFF_AFTER_S`), the arm comes back along
+the same line to that margin (at most half the travel, ``pull.backed_off``) and judges the
+load there: near the elbow singularity the estimate along the stretched arm is
 ill-conditioned, and a light shaft's weight vanishes into the dead zone while the
 admittance follows the false force (lab seed 3138027851 of the CSI example).
 
@@ -31,6 +32,11 @@ from fsm_handover.states.motion import current_pose, reachable_travel_m
 
 S_R = (1.0,) * 6
 LOST_WIDTH_M = 0.006
+BACK_OFF_AFTER_S = 0.1
+"""The way back starts this long after one ``settle_s`` window at the pull's end in which the
+load check has not concluded: a load well above the dead zone (the CSE shaft) is judged where
+the pull ended, as before. Coming back down always (not only when the check fails) lost 3
+CSE shafts in 78 lab trials: they slid out of the fingers on the way back."""
 LOAD_CHECK_MARGIN = 0.92
 """Fraction of the arm's longest shoulder-to-wrist distance within which the receiver judges
 the load. Measured on the pull of lab seed 3138027851 (CSI, true load 4.3 N): the smallest
@@ -53,6 +59,7 @@ class PullAway(State):
         self._pulled = False
         self._window: list[tuple[float, float]] = []
         self._back: tuple[MotionGoal, str] | None = None  # come back to judge the load
+        self._end_s: float | None = None  # when the pull's motion ended
 
     def on_enter(self, ctx: Any) -> None:
         T = current_pose(ctx)
@@ -63,6 +70,7 @@ class PullAway(State):
         check = reachable_travel_m(ctx.control.model, ctx.robot.read().q_rad, -T[:3, 2], want,
                                    margin=LOAD_CHECK_MARGIN)
         self._back = None
+        self._end_s = None
         if check < travel:
             at = max(check, 0.5 * travel)
             B = T.copy()
@@ -85,11 +93,16 @@ class PullAway(State):
         ctx.blackboard["peak_pull_N"] = max(ctx.blackboard["peak_pull_N"], f_z)
         self._pulled = self._pulled or f_z > self.felt
         if self._back is not None and ctx.control.trajectory_done:
-            # the pull is over beyond the load-check margin: come back within it first
-            (back, why), self._back = self._back, None
-            ctx.note("pull.backed_off", why)
-            ctx.control.set_goal(back)
-            return None
+            # the pull is over beyond the load-check margin and the load check has not
+            # concluded there within a window and a bit: come back within the margin
+            if self._end_s is None:
+                self._end_s = ctx.t_s
+            elif ctx.t_s - self._end_s >= self.settle_s + BACK_OFF_AFTER_S - 1e-9:
+                (back, why), self._back = self._back, None
+                ctx.note("pull.backed_off", why)
+                ctx.control.set_goal(back)
+                self._window = []
+                return None
         if not (self._pulled and ctx.control.trajectory_done):
             return None
         self._window.append((ctx.t_s, f_z))

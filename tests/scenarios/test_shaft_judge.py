@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fsm_handover.scenarios.shaft_r2r.judge import ARM_LINKS, FINGERS, HandoverMonitor
+from fsm_handover.scenarios.shaft_r2r.judge import ARM_LINKS, FINGERS, HandoverMonitor, judge
 
 UID = {"shaft": 1, "giver": 2, "receiver": 3, "table": 4, "box": 5}
 LINK = {name: i for i, name in enumerate((*ARM_LINKS, *FINGERS))}
@@ -103,6 +103,26 @@ def test_a_drop_between_samples_is_seen():
     run(mon, truth, 3, t)
     assert mon.dropped
     assert mon.t_drop_s == pytest.approx(t + 0.001)
+
+
+def test_an_episode_that_ends_while_the_shaft_falls_is_a_drop():
+    """Handed over, then out of the receiver's fingers and touching nothing when both
+    machines have ended (lab CSE seed 2810115999 of the committed 100-trial campaign: the
+    episode ended 0.15 s after the shaft left the fingers, before it landed, and was judged
+    `failed`): a drop, and the summary's `object_dropped`."""
+    truth = ScriptedTruth()
+    mon = HandoverMonitor(truth, dt_s=0.001)
+    holding(truth, ("giver", "receiver"))
+    t = run(mon, truth, 5, 0.0)
+    holding(truth, ("receiver",))
+    t = run(mon, truth, 5, t)
+    finals = {"giver": "done", "receiver": "done"}
+    assert judge(mon, finals, False) == "success"
+    truth.step = {}
+    run(mon, truth, 3, t)
+    assert not mon.dropped
+    assert mon.in_free_fall
+    assert judge(mon, finals, False) == "drop"
 
 
 @pytest.mark.parametrize(("pull_N", "tug"), [(50.0, True), (30.0, False)])

@@ -59,13 +59,15 @@ def test_travel_stops_on_the_margin_sphere(model):
 
 
 def test_a_pull_that_ends_near_the_singularity_comes_back_to_judge_the_load(model):
-    """A pull whose end lies beyond the load-check margin first comes back along its line to
-    that margin (no further than half the travel) and only there judges the load: no
-    ``holding`` while the end pose's ill-conditioned estimate is read, then ``holding`` on a
-    steady load after the way back. A pull that stays within the margin has no way back."""
+    """A pull whose end lies beyond the load-check margin, where the load check does not
+    conclude within a window (the ill-conditioned estimate reads 0 under the dead zone),
+    comes back along its line to that margin (no further than half the travel) and judges
+    the load there: ``holding`` on the steady load after the way back. The same pull with a
+    load that reads well at its end concludes there, with no way back; a pull that stays
+    within the margin has none either."""
     sc = validate_scenario({"kind": "shaft_r2r"})
 
-    def run(q: np.ndarray) -> tuple[list, list, list[str | None]]:
+    def run(q: np.ndarray, at_end_N: float = 0.0) -> tuple[list, list, list[str | None]]:
         T0 = model.fk(q)
         notes: list = []
         control = SimpleNamespace(model=model, goals=[], trajectory_done=False,
@@ -85,7 +87,8 @@ def test_a_pull_that_ends_near_the_singularity_comes_back_to_judge_the_load(mode
         for k in range(300):
             started.setdefault(len(control.goals), k)
             control.trajectory_done = k - started[len(control.goals)] >= 50
-            control.wrench_ee = np.array([0, 0, 5.0 if k < 40 else 2.0, 0, 0, 0])
+            f = 5.0 if k < 40 else (2.0 if len(control.goals) > 1 else at_end_N)
+            control.wrench_ee = np.array([0, 0, f, 0, 0, 0])
             outcomes.append(st.step(ctx))
             ctx.t_s += 0.01
             if outcomes[-1] is not None:
@@ -105,14 +108,22 @@ def test_a_pull_that_ends_near_the_singularity_comes_back_to_judge_the_load(mode
     # where it comes back to, the wrist is within the check margin (or at half the travel)
     check = reachable_travel_m(model, q, -z, 1.0, margin=LOAD_CHECK_MARGIN)
     assert back_at == pytest.approx(max(check, 0.5 * pulled))
-    # judged after the way back (set at tick 50, over at tick 101), not at the pull's end
+    # the way back is set one window and 0.1 s after the pull's end (tick 50 + 50), and
+    # the load is judged once it is over (tick 150) and a window has passed
     assert outcomes[-1] == "holding"
-    assert len(outcomes) > 101
+    assert len(outcomes) > 150
+
+    # a load that reads well where the pull ended is judged there: no way back
+    goals, notes, outcomes = run(q, at_end_N=2.0)
+    assert [g.label for g in goals] == ["pull"]
+    assert [n[0] for n in notes] == ["pull.shortened"]
+    assert outcomes[-1] == "holding"
+    assert len(outcomes) < 100
 
     # an arm folded well within its reach: the plain pull, judged at its end
     q_in = q.copy()
     q_in[3] = -2.4
-    goals, notes, outcomes = run(q_in)
+    goals, notes, outcomes = run(q_in, at_end_N=2.0)
     assert [g.label for g in goals] == ["pull"]
     assert notes == []
     assert outcomes[-1] == "holding"

@@ -17,7 +17,7 @@ def handed_over() -> SimpleNamespace:
     while the receiver held it, the receiver holds it off the table, the giver does not."""
     return SimpleNamespace(lifted=True, t_lift_s=4.0, t_giver_released_s=12.0,
                            released_while_receiver_held=True, receiver_holds=True,
-                           giver_holds=False, shaft_on_env=False, dropped=False,
+                           giver_holds=False, shaft_on_env=False, dropped=False, in_free_fall=False,
                            t_drop_s=None, tug_of_war=False, collisions=[])
 
 

@@ -56,6 +56,7 @@ class R2HMonitor:
     t_release_decided_s: float | None = None
     dropped: bool = False
     t_drop_s: float | None = None
+    in_free_fall: bool = False  # lifted and touching nothing at the latest step
     robot_human_contacts: list[tuple[float, str]] = field(default_factory=list)
     max_grip_force_N: float = 0.0
     max_grip_force_avg_N: float = 0.0
@@ -131,6 +132,8 @@ class R2HMonitor:
             if (not self.dropped and not g_touch and not self.human_holds
                     and (self.shaft_on_env or z < 0.02)):
                 self.dropped, self.t_drop_s = True, t_s
+            # touching nothing: falling (a drop, though it has not landed when the episode ends)
+            self.in_free_fall = not (g_touch or self.human_holds or self.shaft_on_env)
 
     def _affordance(self) -> None:
         """Where the person's hand closed along the shaft's axis, from the giver's TCP."""
@@ -153,7 +156,7 @@ def judge(m: R2HMonitor, final: str | None, planned: bool, timed_out: bool, t_en
     """One outcome category for the episode (see the module docstring)."""
     if m.robot_human_contacts:
         return "unsafe_contact"
-    if m.dropped:
+    if m.dropped or m.in_free_fall:
         return "premature_release" if m.released_while_human_held is False else "drop"
     if m.released_while_human_held is False:
         return "premature_release"

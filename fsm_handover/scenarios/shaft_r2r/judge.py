@@ -5,9 +5,11 @@ step and records the physical events and the true forces of the exchange; :func:
 turns them and the machines' final states into one outcome category:
 
 ``success`` (receiver holds the shaft, giver released it and retreated, nothing dropped),
-``drop``, ``premature_release``, ``tug_of_war``, ``collision``, ``marker_never_stable``,
-``no_contact``, ``detect_failed``, ``grasp_failed``, ``retreat_failed`` (the receiver has
-the shaft, but the giver's open hand could not get clear of it), ``handover_unconfirmed``
+``drop`` (the lifted shaft touches no robot and lies on the table or the box, or is still
+falling when the episode ends), ``premature_release``, ``tug_of_war``, ``collision``,
+``marker_never_stable``, ``no_contact``, ``detect_failed``, ``grasp_failed``,
+``retreat_failed`` (the receiver has the shaft, but the giver's open hand could not get clear
+of it), ``handover_unconfirmed``
 (in truth the receiver holds the shaft and the giver has let go, but the receiver's machine
 concluded that the giver kept it: ``giver_kept``), ``timeout``, ``fault`` (a state raised, or
 an arm's safety reflex stopped it: set by the episode loop); plus ``failed`` for any other
@@ -70,6 +72,9 @@ class HandoverMonitor:
     released_while_receiver_held: bool | None = None
     dropped: bool = False
     t_drop_s: float | None = None
+    # lifted, and touching nothing at the latest step: falling (an episode that ends while
+    # the shaft falls out of a hand is a drop, though it has not landed yet)
+    in_free_fall: bool = False
     collisions: list[tuple[float, str, str]] = field(default_factory=list)
     tug_t0_s: float | None = None
     tug_of_war: bool = False
@@ -185,6 +190,7 @@ class HandoverMonitor:
             if not self.dropped and not (g_touch or r_touch):
                 if on_env or float(tr.body_pose("shaft")[2, 3]) < 0.0:
                     self.dropped, self.t_drop_s = True, t_s
+            self.in_free_fall = not (g_touch or r_touch or on_env)
         self.n_steps += 1
         self._k += 1
         if self._k == self._n_win:
@@ -237,7 +243,7 @@ class HandoverMonitor:
 def judge(monitor: HandoverMonitor, finals: dict[str, str | None], timed_out: bool) -> str:
     """One outcome category for the episode (see the module docstring)."""
     m = monitor
-    if m.dropped:
+    if m.dropped or m.in_free_fall:
         return "premature_release" if m.released_while_receiver_held is False else "drop"
     if m.released_while_receiver_held is False:
         return "premature_release"
