@@ -252,8 +252,6 @@ class ReceiverAgent:
             self.dt_s,
         )
         self._imp = self._imp_stiff
-        self._kp = {id(self._imp_stiff): np.asarray(g.kp, dtype=float),
-                    id(self._imp_soft): np.asarray(g.kp, dtype=float) * s}
         # no dead zone; the wrench through the damped pseudo-inverse of J^T at the grip frame:
         # the object's weight acts off the grip point, and a force-only fit would fold its
         # moment into the force
@@ -458,7 +456,8 @@ class ReceiverAgent:
         and would drop by the difference when it softens."""
         imp = self._imp_soft if on else self._imp_stiff
         if imp is not self._imp:
-            ratio = self._kp[id(self._imp)] / self._kp[id(imp)]
+            s = self.gains.compliant_scale  # soft K_p = s x stiff K_p
+            ratio = 1.0 / s if on else s  # old K_p over new K_p
             self.q_ref = self._q_meas + ratio * (self.q_ref - self._q_meas)
             imp.reset(self._imp.last_tau_Nm)
             self._imp = imp

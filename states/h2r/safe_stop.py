@@ -16,9 +16,8 @@ class SafeRetreat(H2RState):
 
     The arm moves only once the hand has opened (its joints settled, at least ``open_min_s``
     [s] after the command, at most ``open_max_s``): a hand that backs away while its fingers
-    still close round the object drags it out of the person's grip, and the person, feeling
-    the pull, lets go (a drop of the robot's doing; 3 of 20 trials of the `lab` bottle at
-    30 deg tilt did so before)."""
+    still close round the object drags whatever they hold, and a person who feels that pull
+    lets go."""
 
     outcomes = ("done",)
 

@@ -64,10 +64,11 @@ class PullAway(State):
     def on_enter(self, ctx: Any) -> None:
         T = current_pose(ctx)
         want = ctx.cfg.handover.pull_distance_m
-        travel = reachable_travel_m(ctx.control.model, ctx.robot.read().q_rad, -T[:3, 2], want)
+        q = ctx.robot.read().q_rad
+        travel = reachable_travel_m(ctx.control.model, q, -T[:3, 2], want)
         if travel < want:
             ctx.note("pull.shortened", f"{travel:.3f} m of {want:.3f} m (arm reach)")
-        check = reachable_travel_m(ctx.control.model, ctx.robot.read().q_rad, -T[:3, 2], want,
+        check = reachable_travel_m(ctx.control.model, q, -T[:3, 2], want,
                                    margin=LOAD_CHECK_MARGIN)
         self._back = None
         self._end_s = None

@@ -12,10 +12,18 @@ from types import SimpleNamespace
 from fsm_handover.scenarios.shaft_r2r.judge import OUTCOMES, judge
 
 
+class JudgedFields(SimpleNamespace):
+    """The monitor's judged fields, with its derived ``fell``."""
+
+    @property
+    def fell(self) -> bool:
+        return self.dropped or self.in_free_fall
+
+
 def handed_over() -> SimpleNamespace:
     """The truth of a completed exchange (the monitor's judged fields): lifted, released
     while the receiver held it, the receiver holds it off the table, the giver does not."""
-    return SimpleNamespace(lifted=True, t_lift_s=4.0, t_giver_released_s=12.0,
+    return JudgedFields(lifted=True, t_lift_s=4.0, t_giver_released_s=12.0,
                            released_while_receiver_held=True, receiver_holds=True,
                            giver_holds=False, shaft_on_env=False, dropped=False, in_free_fall=False,
                            t_drop_s=None, tug_of_war=False, collisions=[])

@@ -128,7 +128,7 @@ class R2HEpisode(Episode):
             "max_slip_m": round(m.max_slip_m, 4),
             "affordance_gap_m": m.affordance_gap_m,
             "robot_human_contacts": [list(c) for c in m.robot_human_contacts],
-            "object_dropped": m.dropped or m.in_free_fall,
+            "object_dropped": m.fell,
             "human_grips": human.n_grips,
             "human_phases": [[round(t, 3), ph, why] for t, ph, why in human.phase_log],
             "peak_force_N": {"giver": round(self.peak_N, 3)},

@@ -135,6 +135,11 @@ class R2HMonitor:
             # touching nothing: falling (a drop, though it has not landed when the episode ends)
             self.in_free_fall = not (g_touch or self.human_holds or self.shaft_on_env)
 
+    @property
+    def fell(self) -> bool:
+        """Dropped, or falling when the latest step was observed (not landed yet)."""
+        return self.dropped or self.in_free_fall
+
     def _affordance(self) -> None:
         """Where the person's hand closed along the shaft's axis, from the giver's TCP."""
         tr = self.truth
@@ -156,7 +161,7 @@ def judge(m: R2HMonitor, final: str | None, planned: bool, timed_out: bool, t_en
     """One outcome category for the episode (see the module docstring)."""
     if m.robot_human_contacts:
         return "unsafe_contact"
-    if m.dropped or m.in_free_fall:
+    if m.fell:
         return "premature_release" if m.released_while_human_held is False else "drop"
     if m.released_while_human_held is False:
         return "premature_release"

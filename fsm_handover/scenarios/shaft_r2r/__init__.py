@@ -117,7 +117,7 @@ class ShaftEpisode(Episode):
             "peak_force_N": {k: round(v, 3) for k, v in self.peak_N.items()},
             "release_force_N": self.agents[0].ctx.blackboard.get("release_force_N"),
             "contact_time_s": None if contact is None else contact.t_s,
-            "object_dropped": m.dropped or m.in_free_fall,
+            "object_dropped": m.fell,
             "collisions": [list(c) for c in m.collisions],
             "true_peak_internal_force_N": round(m.max_internal_N, 3),
             "true_peak_force_on_shaft_N": {k: round(v, 3)

@@ -196,6 +196,11 @@ class HandoverMonitor:
         if self._k == self._n_win:
             self._close_window(t_s)
 
+    @property
+    def fell(self) -> bool:
+        """Dropped, or falling when the latest step was observed (not landed yet)."""
+        return self.dropped or self.in_free_fall
+
     def _name(self, uid: int, link: int) -> str:
         key = (uid, link)
         name = self._names.get(key)
@@ -243,7 +248,7 @@ class HandoverMonitor:
 def judge(monitor: HandoverMonitor, finals: dict[str, str | None], timed_out: bool) -> str:
     """One outcome category for the episode (see the module docstring)."""
     m = monitor
-    if m.dropped or m.in_free_fall:
+    if m.fell:
         return "premature_release" if m.released_while_receiver_held is False else "drop"
     if m.released_while_receiver_held is False:
         return "premature_release"
