@@ -135,7 +135,8 @@ class ReceiverIO(Protocol):
 
     def grip_pose(self) -> np.ndarray: ...
 
-    def hold(self) -> None: ...
+    # at_measured: stop where the arm is instead of where its reference is
+    def hold(self, at_measured: bool = False) -> None: ...
 
     def lift(self, dz_m: float, speed_mps: float) -> None: ...
 
@@ -407,8 +408,14 @@ class ReceiverAgent:
         """``T_base_grip`` from the measured joints (model forward kinematics)."""
         return self.qp.grip_pose(self.robot.read().q_rad)
 
-    def hold(self) -> None:
-        """Stop where the reference is."""
+    def hold(self, at_measured: bool = False) -> None:
+        """Stop where the reference is, or (``at_measured``) where the arm is: a guarded
+        move's stop on contact, where the reference runs a few millimetres ahead of the arm
+        (the impedance's tracking lag) and holding it would keep pressing into what was
+        touched."""
+        if at_measured:
+            self.q_ref = self._q_meas.copy()
+            self._dq_ref = np.zeros(6)
         self._mode = "hold"
 
     def lift(self, dz_m: float, speed_mps: float) -> None:

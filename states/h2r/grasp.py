@@ -12,7 +12,13 @@ class Grasp(H2RState):
     ``retry`` (settled without it, the first ``retries`` times in an episode: the object was
     not where the reach went, e.g. a person who took it back; the machine backs off and tracks
     again), ``miss`` (settled without it after that), ``wrong_contact`` (an arm link touches),
-    ``timeout``."""
+    ``timeout``.
+
+    The arm is compliant while the fingers close (the soft joint gains of TakeLoad, switched
+    bumplessly): fingers that close on an object off the hand's centre then move the hand to
+    it, where a stiff arm drags the object out of the person's grip (under the `lab` reality
+    that pull reached the person's 12 N release threshold before the grip held, and the
+    bottle fell: lab seed 996269399 at 90 deg)."""
 
     outcomes = ("grasped", "retry", "miss", "wrong_contact")
     failures = ("miss", "wrong_contact")
@@ -29,6 +35,7 @@ class Grasp(H2RState):
     def on_enter(self, ctx: AgentContext) -> None:
         self._grip_since = None
         ctx.robot.hold()
+        ctx.robot.set_compliant(True)
         ctx.robot.close_hand()
 
     def step(self, ctx: AgentContext) -> str | None:

@@ -3,7 +3,14 @@ to the human's hand, the arm links kept off the object) in three legs: to an ent
 ``pre_m + entry_back_m`` back along the approach direction (``entry``; the whole hand keeps
 off the object while it turns), to the pre-grasp point ``pre_m`` back (``pre``), then in a
 straight line along the palm normal at ``approach_speed_mps`` until the palm touches
-(``approach``).
+(``approach``), as a guarded move: a touch of the palm or the grip pad ends it at once,
+wherever the goal was, with the arm stopped where it is (holding the reference, which runs a
+few millimetres ahead of the arm, would keep pressing: under the `lab` reality that push
+reached the person's 12 N release threshold, or lifted a banana out of the person's hand,
+before the fingers closed); a last leg that arrives without a touch goes on ``seek_m``
+farther at ``seek_speed_mps`` (the camera put the surface nearer than it is: fingers that
+close on an object short of the palm drag it towards the palm, which the person feels as a
+pull).
 
 The goal is frozen from the estimate that ended Track (the human holds still). With
 ``moved_m`` set, the camera keeps watching through the entry and pre-grasp legs: when
@@ -39,13 +46,19 @@ from fsm_handover.states.h2r.geometry import grasp_goals, pre_grasp_point, reach
 
 
 class Reach(H2RState):
-    """Outcomes: ``reached`` (at the goal, or grip pad touching near it, or the last leg
-    stalled within ``preview_tol_m`` of it, aligned), ``moved`` (the object moved more than
+    """Outcomes: ``reached`` (the palm or the grip pad touched during the last leg, or it
+    arrived ``seek_m`` past the goal without a touch, or it stalled within ``preview_tol_m``
+    of the goal, aligned, or anywhere on the way past it), ``moved`` (the object moved more than
     ``moved_m`` [m] from the planned grasp point; ``None``: not watched), ``unreachable``
     (outside the workspace, QP failure, or no progress), ``wrong_contact`` (an arm link or a
     hand part other than the palm touched something), ``timeout``.
 
     ``pre_m``: pre-grasp distance [m]; ``approach_speed_mps``: speed of the last part [m/s];
+    ``seek_m`` / ``seek_speed_mps``: how much farther [m], and how fast [m/s], the last leg
+    goes on when it arrives (or stalls within ``preview_tol_m`` of the goal) without a touch
+    (0: it does not); it starts once the last leg is within ``seek_from_m`` [m] of the goal
+    untouched (rather than on its slow exponential tail); ``seek_stall_s``: the no-progress
+    window there and during the seek;
     ``press_m``: how far the goal lies inside the surface [m]; ``max_reach_m``,
     ``min_reach_m``: workspace test from the shoulder [m]; ``stall_s``: no-progress window;
     ``approach``: ``front`` or ``side`` (see :func:`~.geometry.grasp_goal`); ``obj_extent_m``:
@@ -70,7 +83,9 @@ class Reach(H2RState):
     def __init__(self, name: str = "reach", *, pre_m: float = 0.05, entry_back_m: float = 0.06,
                  approach_speed_mps: float = 0.15, press_m: float = 0.004,
                  min_reach_m: float = 0.12, max_reach_m: float = 0.62, stall_s: float = 1.5,
-                 touch_tol_m: float = 0.015, timeout_s: float = 8.0,
+                 seek_m: float = 0.02, seek_speed_mps: float = 0.1,
+                 seek_stall_s: float = 0.3, seek_from_m: float = 0.008,
+                 timeout_s: float = 8.0,
                  approach: str = "front",
                  obj_extent_m: tuple[float, float] | None = (0.12, 0.18),
                  entry_tol_m: float = 0.03, pre_tol_m: float = 0.012,
@@ -95,7 +110,11 @@ class Reach(H2RState):
         self.preview_tol_m = float(preview_tol_m)
         self.finger_shift_m = float(finger_shift_m)
         self.min_reach_m, self.max_reach_m = min_reach_m, max_reach_m
-        self.stall_s, self.touch_tol_m = stall_s, touch_tol_m
+        self.stall_s = stall_s
+        self.seek_m, self.seek_speed_mps = float(seek_m), float(seek_speed_mps)
+        self.seek_stall_s = float(seek_stall_s)
+        self.seek_from_m = float(seek_from_m)
+        self._seeking = False
         self._phase = "pre"
         self._best = float("inf")
         self._best_t = 0.0
@@ -107,6 +126,7 @@ class Reach(H2RState):
         self._est0, self._away, self._seen_t = est, 0, None
         self._goal = None
         self._phase = "entry"
+        self._seeking = False
         self._best, self._best_t = float("inf"), ctx.t_s
         if est is None:
             return
@@ -180,6 +200,23 @@ class Reach(H2RState):
             return True
         return False
 
+    def _seek(self, ctx: AgentContext) -> None:
+        """Arrived (or stalled at the goal) without a touch: the surface lies farther, go on
+        slowly to find it."""
+        self._seeking = True
+        self._best, self._best_t = float("inf"), ctx.t_s
+        ctx.robot.reach(self._seek_goal(self._goal), speed_mps=self.seek_speed_mps)
+        ctx.note("reach.seek", f"{self.seek_m:.3f} m")
+        return None
+
+    def _seek_goal(self, g):
+        """The goal ``seek_m`` farther along the approach, under the hypothesis that the
+        object lies that much farther than the camera put it: its capsule (kept off the arm)
+        moves with it; the perceived human hand's points stay where they were seen."""
+        d = self.seek_m * np.asarray(g.n_base_approach)
+        seg = None if g.p_base_obj_seg_m is None else g.p_base_obj_seg_m + d
+        return replace(g, p_base_grip_m=g.p_base_grip_m + d, p_base_obj_seg_m=seg)
+
     def _entry_point(self, g):
         fingers = np.cross(g.n_base_approach, g.u_base_axis)
         c = self.entry_fingers
@@ -201,12 +238,22 @@ class Reach(H2RState):
         st = io.reach_status()
         if st.failed:
             return "unreachable"
+        if self._phase == "approach" and (tac.grip or tac.palm):
+            io.hold(at_measured=True)  # a guarded move: stop at the touch
+            ctx.blackboard["reach_touch"] = True
+            return "reached"
         err = reach_progress_m(st.pos_err_m, st.axis_err_rad, st.approach_err_rad)
         aligned = st.axis_err_rad < ALIGN_AXIS_RAD and st.approach_err_rad < ALIGN_APPROACH_RAD
+        near = st.pos_err_m < self.preview_tol_m and aligned
+        # at the goal (or seeking past it at a known, slow speed) a short stall says enough
+        short = self._phase == "approach" and self.seek_m > 0 and (near or self._seeking)
+        stall_s = self.seek_stall_s if short else self.stall_s
         if err < self._best - PROGRESS_STEP_M:
             self._best, self._best_t = err, ctx.t_s
-        elif ctx.t_s - self._best_t > self.stall_s:
-            if self._phase == "approach" and st.pos_err_m < self.preview_tol_m and aligned:
+        elif ctx.t_s - self._best_t > stall_s:
+            if self._phase == "approach" and near and not self._seeking and self.seek_m > 0:
+                return self._seek(ctx)  # stalled short of the goal with no touch: seek too
+            if self._phase == "approach" and (self._seeking or near):
                 ctx.blackboard["reach_touch"] = False  # close enough: the fingers close it
                 return "reached"
             return "unreachable"
@@ -223,7 +270,10 @@ class Reach(H2RState):
                 io.perception_on(False)  # the hand is in front of the object now
                 io.reach(self._goal, speed_mps=self.approach_speed_mps)
             return None
-        if st.done or ((tac.grip or tac.palm) and st.pos_err_m < self.touch_tol_m):
-            ctx.blackboard["reach_touch"] = bool(tac.grip)
+        if (self.seek_m > 0 and not self._seeking and aligned
+                and (st.done or st.pos_err_m < self.seek_from_m)):
+            return self._seek(ctx)
+        if st.done:
+            ctx.blackboard["reach_touch"] = False
             return "reached"
         return None

@@ -174,14 +174,21 @@ class _StallIO(_PreviewIO):
         return TactileReading(0.0, (), False, False, False, False, 0)
 
 
-@pytest.mark.parametrize(("err_m", "outcome"), [(0.007, "reached"), (0.02, "unreachable")])
-def test_a_stalled_last_leg_close_to_the_goal_grasps(err_m, outcome):
+@pytest.mark.parametrize(("err_m", "seek_m", "outcome", "t_min_s"), [
+    (0.009, 0.0, "reached", 0.5), (0.02, 0.0, "unreachable", 0.5),
+    (0.009, 0.02, "reached", 0.3 + 0.3), (0.007, 0.02, "reached", 0.3),
+    (0.02, 0.02, "unreachable", 0.5)])
+def test_a_stalled_last_leg_close_to_the_goal_grasps(err_m, seek_m, outcome, t_min_s):
     """When the straight last leg stalls within preview_tol_m of the goal (aligned), the hand
-    is close enough for the fingers: reached; farther off it is unreachable."""
+    is close enough for the fingers: reached; farther off it is unreachable. With the seek
+    on, a leg that stalls near the goal untouched first seeks the surface (after
+    ``seek_stall_s``; at once within ``seek_from_m``), and a seek that stalls too ends
+    reached after another ``seek_stall_s``."""
     io = _StallIO(err_m)
     ctx = AgentContext(agent="receiver", robot=io)
     ctx.blackboard["estimate"] = _estimate()
-    state = Reach(candidates=6, stall_s=0.5, preview_tol_m=0.010)
+    state = Reach(candidates=6, stall_s=0.5, preview_tol_m=0.010, seek_m=seek_m,
+                  seek_stall_s=0.3, seek_from_m=0.008)
     state.on_enter(ctx)
     state._phase = "approach"  # the two via points are behind it
     out = None
@@ -191,7 +198,8 @@ def test_a_stalled_last_leg_close_to_the_goal_grasps(err_m, outcome):
         if out:
             break
     assert out == outcome
-    assert ctx.t_s >= 0.5
+    assert ctx.t_s >= t_min_s - 1e-9
+    assert state._seeking == (seek_m > 0 and outcome == "reached")
 
 
 def test_arm_keeps_off_a_fixed_obstacle(agent):

@@ -36,12 +36,14 @@ class ScriptedIO:
         self.load = 0.0
         self.force = (0.0, 0.0, -3.0)
         self.calls: list[str] = []
+        self.reach_goals: list = []
 
     def perception_on(self, on):
         self.calls.append(f"perception_{on}")
 
     def reach(self, goal, p_goal_m=None, speed_mps=None):
         self.calls.append("reach")
+        self.reach_goals.append((goal, p_goal_m, speed_mps))
 
     def reach_status(self):
         return self.status
@@ -53,8 +55,8 @@ class ScriptedIO:
     def grip_pose(self):
         return np.eye(4)
 
-    def hold(self):
-        self.calls.append("hold")
+    def hold(self, at_measured=False):
+        self.calls.append("hold_measured" if at_measured else "hold")
 
     def lift(self, dz_m, speed_mps):
         self.calls.append("lift")
@@ -390,3 +392,99 @@ def test_retract_takes_no_swing_of_the_estimate_for_a_tug():
     rec, _, ctx = run_state("retract", held_on, 100)
     assert rec.outcome == "tug"
     assert ctx.blackboard["tug_N"] == pytest.approx(20.0)
+
+
+def test_retract_stops_to_tell_joint_friction_from_a_tug():
+    """Joint friction the robot's model does not know reads as a steady 20 N against the
+    motion while the arm moves, and as nothing once it stands still (h2r fault sweep,
+    friction x4): Retract stops, finds no pull at a standstill, goes on to its goal against
+    the force seen in motion, and ends ``done``. A person who holds on pulls at a standstill
+    too: ``tug``."""
+    def moving(io) -> bool:
+        last = [c for c in io.calls if c in ("move_linear", "hold_measured")]
+        return bool(last) and last[-1] == "move_linear"
+
+    def friction(io, ctx, t):
+        io.touch = HELD
+        io.status = ReachStatus("lift", 0.0, 0.0, 1.0, t > 1.0 and moving(io), False)
+        io.force = (0.0, 0.0, -3.0 - (20.0 if moving(io) and t >= 0.05 else 0.0))
+
+    rec, io, ctx = run_state("retract", friction, 200)
+    assert rec.outcome == "done"
+    assert io.calls.count("move_linear") == 2 and "hold_measured" in io.calls
+    assert [name for _, name, _ in ctx.events].count("retract.tug_check") == 1
+
+    def person(io, ctx, t):
+        friction(io, ctx, t)
+        if t >= 0.05:
+            io.force = (0.0, 0.0, -3.0 - 20.0)
+
+    rec, io, ctx = run_state("retract", person, 200)
+    assert rec.outcome == "tug"
+    assert ctx.blackboard["tug_N"] == pytest.approx(20.0)
+    assert io.calls.count("move_linear") == 1
+
+
+def test_grasp_closes_the_hand_with_a_compliant_arm():
+    """Grasp holds, switches the arm soft and closes the hand, in that order."""
+    rec, io, _ = run_state("grasp", _grasped, 100)
+    assert rec.outcome == "grasped"
+    i = io.calls.index("hold")
+    assert io.calls[i:i + 3] == ["hold", "compliant_True", "close"]
+
+
+def test_reach_stops_where_the_arm_is_at_a_touch_before_the_goal():
+    """A palm touch in the last leg, 3 cm short of the goal (the camera put the surface
+    farther than it is), ends Reach at once, the arm held where it is: holding the reference,
+    which runs ahead of the arm, would keep pressing into the object and the person's hand."""
+    def setup(io, ctx, t):
+        _goal_ctx(io, ctx, t)
+        in_last_leg = io.calls.count("reach") >= 3  # entry, pre-grasp, then the last leg
+        io.status = ReachStatus("reach", 0.03 if in_last_leg else 0.002, 0.01, 1.0,
+                                not in_last_leg, False, 0.01)
+        io.touch = replace(NONE, links=("palm_link",), palm=True) if in_last_leg else NONE
+
+    rec, io, ctx = run_state("reach", setup, 100)
+    assert rec.outcome == "reached"
+    assert io.calls.index("hold_measured") < io.calls.index("close")  # before Grasp's
+    assert ctx.blackboard["reach_touch"] is True
+
+
+def test_reach_that_arrives_without_a_touch_seeks_the_surface_farther_on():
+    """The last leg arrives and nothing touches: Reach goes on ``seek_m`` along the approach,
+    slowly, with the object's capsule moved the same way (the arm may come that much nearer
+    to where the object was seen); arriving there without a touch too, the fingers close."""
+    def setup(io, ctx, t):
+        _goal_ctx(io, ctx, t)
+        io.status = ReachStatus("reach", 0.002, 0.01, 1.0, True, False, 0.01)
+
+    rec, io, ctx = run_state("reach", setup, 100)
+    assert rec.outcome == "reached"
+    assert ctx.blackboard["reach_touch"] is False
+    assert io.calls.count("reach") == 4  # entry, pre-grasp, last leg, seek
+    goal = ctx.blackboard["goal"]
+    seek_goal, p_goal, speed = io.reach_goals[-1]
+    state = build_receiver_machine().states["reach"]
+    d = seek_goal.p_base_grip_m - goal.p_base_grip_m
+    np.testing.assert_allclose(d, state.seek_m * goal.n_base_approach, atol=1e-12)
+    if goal.p_base_obj_seg_m is not None:
+        np.testing.assert_allclose(seek_goal.p_base_obj_seg_m - goal.p_base_obj_seg_m,
+                                   [d, d], atol=1e-12)
+    np.testing.assert_array_equal(seek_goal.p_base_human_m, goal.p_base_human_m)
+    assert p_goal is None and speed == state.seek_speed_mps
+    assert any(name == "reach.seek" for _, name, _ in ctx.events)
+
+
+def test_reach_that_stalls_at_the_goal_without_a_touch_seeks_before_it_closes():
+    """The last leg stalls within ``preview_tol_m`` of the goal (a constraint holds it) with
+    nothing touching: Reach seeks first, and closes only when the seek stalls too."""
+    def setup(io, ctx, t):
+        _goal_ctx(io, ctx, t)
+        in_last_leg = io.calls.count("reach") >= 3
+        io.status = ReachStatus("reach", 0.006 if in_last_leg else 0.002, 0.01, 1.0,
+                                not in_last_leg, False, 0.01)
+
+    rec, io, ctx = run_state("reach", setup, 500)
+    assert rec.outcome == "reached"
+    assert io.calls.count("reach") == 4
+    assert ctx.blackboard["reach_touch"] is False

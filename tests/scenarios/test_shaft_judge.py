@@ -125,6 +125,21 @@ def test_an_episode_that_ends_while_the_shaft_falls_is_a_drop():
     assert judge(mon, finals, False) == "drop"
 
 
+def test_a_receiver_that_closed_on_nothing_while_the_giver_holds_missed():
+    """The receiver's machine ends ``grasp_failed`` (its hand closed without the shaft, lab
+    CSE seed 3982638140), the giver still holds the shaft: ``receiver_missed``, not a bare
+    ``failed``; the same final with the shaft in the receiver's fingers stays ``failed``."""
+    truth = ScriptedTruth()
+    mon = HandoverMonitor(truth, dt_s=0.001)
+    holding(truth)
+    t = run(mon, truth, 5, 0.0)
+    finals = {"giver": "receiver_absent", "receiver": "grasp_failed"}
+    assert judge(mon, finals, False) == "receiver_missed"
+    holding(truth, ("giver", "receiver"))
+    run(mon, truth, 5, t)
+    assert judge(mon, finals, False) == "failed"
+
+
 @pytest.mark.parametrize(("pull_N", "tug"), [(50.0, True), (30.0, False)])
 def test_tug_of_war_is_judged_on_the_true_window_mean(pull_N, tug):
     """Both robots pulling the shaft apart with a chattering force (twice the mean every

@@ -272,3 +272,31 @@ def test_the_robot_to_human_giver_reaches_neither_the_cell_nor_the_person():
                   if isinstance(o, (R2HCell, R2HTruth, TakingHuman, PybulletBackend))]
         assert owners == [], owners
         assert "R2HTruth" in [type(o).__name__ for o in _reachable(cell.human)]
+
+
+def test_hold_at_measured_moves_the_reference_to_the_arm():
+    """``hold()`` keeps the reference where it is (ahead of the arm in a motion); a guarded
+    move's ``hold(at_measured=True)`` puts it on the measured joints, so that the joint
+    springs stop pulling the arm on (into what it touched)."""
+    with H2RCell(H2RCellConfig(seed=4)) as cell:
+        robot = cell.robot("receiver")
+        agent = ReceiverAgent(robot, str(cell.assets.robot_urdf), ObjectColorDetector(),
+                              dt_s=cell.dt_s, q_home_rad=cell.cfg.q0_rad)
+
+        def tick(n: int) -> None:
+            for _ in range(n):
+                agent.control_tick()
+                cell.step()
+
+        tick(20)
+        agent.move_linear(np.array([0.0, 0.0, 0.1]), 0.2)
+        tick(150)
+        q_ref = agent.q_ref.copy()
+        assert np.abs(q_ref - robot.read().q_rad).max() > 1e-5  # the reference leads
+        agent.hold()
+        np.testing.assert_array_equal(agent.q_ref, q_ref)
+        tick(1)
+        q_meas = np.asarray(robot.read().q_rad)
+        agent.hold(at_measured=True)
+        np.testing.assert_array_equal(agent.q_ref, agent._q_meas)
+        np.testing.assert_allclose(agent.q_ref, q_meas, atol=0.01)

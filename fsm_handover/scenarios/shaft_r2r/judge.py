@@ -9,7 +9,9 @@ turns them and the machines' final states into one outcome category:
 falling when the episode ends), ``premature_release``, ``tug_of_war``, ``collision``,
 ``marker_never_stable``, ``no_contact``, ``detect_failed``, ``grasp_failed``,
 ``retreat_failed`` (the receiver has the shaft, but the giver's open hand could not get clear
-of it), ``handover_unconfirmed``
+of it), ``receiver_missed`` (the receiver's machine ended ``grasp_failed``, its hand
+closed without the shaft, and in truth the giver still holds the shaft alone),
+``handover_unconfirmed``
 (in truth the receiver holds the shaft and the giver has let go, but the receiver's machine
 concluded that the giver kept it: ``giver_kept``), ``timeout``, ``fault`` (a state raised, or
 an arm's safety reflex stopped it: set by the episode loop); plus ``failed`` for any other
@@ -35,7 +37,8 @@ ARM_BODY_LINKS = ("panda_link0", "panda_link1", "panda_link2", "panda_link3", "p
 ENVIRONMENT = ("table", "box")
 OUTCOMES = ("success", "drop", "premature_release", "tug_of_war", "collision",
             "marker_never_stable", "no_contact", "detect_failed", "grasp_failed",
-            "retreat_failed", "handover_unconfirmed", "timeout", "fault", "failed")
+            "retreat_failed", "receiver_missed", "handover_unconfirmed", "timeout", "fault",
+            "failed")
 
 
 def _add(acc: list[float], f: tuple[float, float, float], sign: float) -> None:
@@ -266,6 +269,8 @@ def judge(monitor: HandoverMonitor, finals: dict[str, str | None], timed_out: bo
             return category[final]
     if timed_out and (g is None or r is None):
         return "timeout"
+    if r == "grasp_failed" and m.giver_holds and not m.receiver_holds:
+        return "receiver_missed"
     handed = (m.receiver_holds and not m.giver_holds and not m.shaft_on_env
               and m.t_giver_released_s is not None)
     if r == "giver_kept" and handed:
