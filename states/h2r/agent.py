@@ -183,6 +183,10 @@ class ArmGains:
     compliant_scale: float = 0.25
 
 
+# a joint whose reference moves slower than this [rad/s] counts as standing still
+STILL_REF_RADPS = 1e-3
+
+
 def _clamped_min_jerk(tau: float) -> float:
     """Min-jerk position ``s`` at ``tau``, held at 0 before and 1 after the motion."""
     return min_jerk(min(max(tau, 0.0), 1.0))[0]
@@ -559,7 +563,11 @@ class ReceiverAgent:
         self.robot.command_torque(cmd.tau_Nm)
         tau = js.tau_Nm
         if self.friction_model is not None:
-            tau = tau - self.friction_model(self._dq_ref)
+            # the commanded velocity while the reference moves (the encoders' is noisy
+            # around the Coulomb model's sign change); the measured one where it stands
+            # still, so that an arm still settling onto it is not read as a load
+            v = np.where(np.abs(self._dq_ref) > STILL_REF_RADPS, self._dq_ref, dq)
+            tau = tau - self.friction_model(v)
         obs = self.observer.update(q, dq, tau, terms)
         self._wrench = w = obs.wrench_base_raw
         f = w[:3]

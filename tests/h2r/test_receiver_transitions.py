@@ -433,6 +433,22 @@ def test_grasp_closes_the_hand_with_a_compliant_arm():
     assert io.calls[i:i + 3] == ["hold", "compliant_True", "close"]
 
 
+@pytest.mark.parametrize(("load_N", "outcome"), [(4.6, "released"), (5.3, "timeout"),
+                                                 (0.9, "timeout")])
+def test_take_load_bounds_a_light_objects_load_by_the_estimates_error(load_N, outcome):
+    """A 0.15 kg object (1.47 N, the banana): the load estimate's lab error of a few newtons
+    is more than its weight, so the bound above is the weight plus ``load_margin_N`` (3.5 N:
+    4.97 N), not twice the weight (2.94 N); 5.3 N is still a lift against a hand that holds
+    on, and 0.9 N (under 0.7 of the weight) a person still carrying it."""
+    def setup(io, ctx, t):
+        io.class_mass_kg = 0.15
+        io.touch, io.load = HELD, load_N
+        io.status = ReachStatus("lift", 0.0, 0.0, 1.0, True, False)
+
+    rec, _, _ = run_state("take_load", setup, 600)
+    assert rec.outcome == outcome
+
+
 def test_reach_stops_where_the_arm_is_at_a_touch_before_the_goal():
     """A palm touch in the last leg, 3 cm short of the goal (the camera put the surface
     farther than it is), ends Reach at once, the arm held where it is: holding the reference,

@@ -300,3 +300,37 @@ def test_hold_at_measured_moves_the_reference_to_the_arm():
         agent.hold(at_measured=True)
         np.testing.assert_array_equal(agent.q_ref, agent._q_meas)
         np.testing.assert_allclose(agent.q_ref, q_meas, atol=0.01)
+
+
+def test_friction_is_taken_off_at_the_measured_velocity_where_the_reference_stands_still():
+    """The receiver takes its friction model off the measured torques at the commanded joint
+    velocity while the reference moves, and at the measured one once it stands still: an arm
+    still settling onto a held reference (a compliant arm sags under the object) feels its
+    own Coulomb friction, which read at zero velocity would be taken for a load."""
+    with H2RCell(H2RCellConfig(seed=4)) as cell:
+        robot = cell.robot("receiver")
+        agent = ReceiverAgent(robot, str(cell.assets.robot_urdf), ObjectColorDetector(),
+                              dt_s=cell.dt_s, q_home_rad=cell.cfg.q0_rad)
+        seen: list[np.ndarray] = []
+        agent.friction_model = lambda v: seen.append(np.array(v)) or np.zeros(6)
+
+        def tick() -> tuple[np.ndarray, np.ndarray]:
+            agent.control_tick()
+            dq_ref, dq = agent._dq_ref.copy(), np.asarray(robot.read().dq_radps)
+            cell.step()
+            return dq_ref, dq
+
+        from fsm_handover.states.h2r.agent import STILL_REF_RADPS
+
+        agent.move_linear(np.array([0.0, 0.0, 0.1]), 0.2)
+        for _ in range(100):
+            dq_ref, dq = tick()
+        moving = np.abs(dq_ref) > STILL_REF_RADPS
+        assert moving.any() and not moving.all()
+        # moving joints: the command's velocity; the others: the measured one
+        np.testing.assert_array_equal(seen[-1][moving], dq_ref[moving])
+        np.testing.assert_array_equal(seen[-1][~moving], dq[~moving])
+        agent.hold()
+        _, dq = tick()
+        assert np.abs(dq).max() > 1e-3  # the arm has not stopped yet
+        np.testing.assert_array_equal(seen[-1], dq)  # still reference: the measured one
