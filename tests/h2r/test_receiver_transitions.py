@@ -411,7 +411,8 @@ def test_retract_stops_to_tell_joint_friction_from_a_tug():
 
     rec, io, ctx = run_state("retract", friction, 200)
     assert rec.outcome == "done"
-    assert io.calls.count("move_linear") == 2 and "hold_measured" in io.calls
+    assert io.calls.count("move_linear") == 2
+    assert "hold_measured" in io.calls
     assert [name for _, name, _ in ctx.events].count("retract.tug_check") == 1
 
     def person(io, ctx, t):
@@ -487,7 +488,8 @@ def test_reach_that_arrives_without_a_touch_seeks_the_surface_farther_on():
         np.testing.assert_allclose(seek_goal.p_base_obj_seg_m - goal.p_base_obj_seg_m,
                                    [d, d], atol=1e-12)
     np.testing.assert_array_equal(seek_goal.p_base_human_m, goal.p_base_human_m)
-    assert p_goal is None and speed == state.seek_speed_mps
+    assert p_goal is None
+    assert speed == state.seek_speed_mps
     assert any(name == "reach.seek" for _, name, _ in ctx.events)
 
 

@@ -326,7 +326,8 @@ def test_friction_is_taken_off_at_the_measured_velocity_where_the_reference_stan
         for _ in range(100):
             dq_ref, dq = tick()
         moving = np.abs(dq_ref) > STILL_REF_RADPS
-        assert moving.any() and not moving.all()
+        assert moving.any()
+        assert not moving.all()
         # moving joints: the command's velocity; the others: the measured one
         np.testing.assert_array_equal(seen[-1][moving], dq_ref[moving])
         np.testing.assert_array_equal(seen[-1][~moving], dq[~moving])
