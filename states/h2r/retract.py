@@ -25,14 +25,18 @@ class Retract(H2RState):
     identified friction read that as a tug in every trial) acts only while the joints move
     and is gone. A pull that remains is ``tug``; otherwise the retract goes on to its goal,
     and from then on a suspected tug counts against the force seen in motion before the
-    stop, at most ``checks`` times (after that a suspicion is a tug)."""
+    stop, at most ``checks`` times (after that a suspicion is a tug). Each restart from a
+    standstill meets the friction's start transient and its viscous part at speed again (an
+    arm with twice the identified friction stopped five times on one retract, each time
+    with no pull left), so the bound is generous: the state's timeout ends an arm that
+    cannot get on (at four times the friction, in a safe hold)."""
 
     outcomes = ("done", "dropped", "tug")
     failures = ("dropped", "tug")
 
     def __init__(self, name: str = "retract", *, back_m: float = 0.12, up_m: float = 0.04,
                  speed_mps: float = 0.2, tug_N: float = 15.0, tug_hold_s: float = 0.03,
-                 check_s: float = 0.2, checks: int = 3, timeout_s: float = 4.0) -> None:
+                 check_s: float = 0.2, checks: int = 10, timeout_s: float = 4.0) -> None:
         super().__init__(name, timeout_s=timeout_s)
         self.back_m, self.up_m, self.speed_mps = back_m, up_m, speed_mps
         self.tug_N, self.tug_hold_s = float(tug_N), float(tug_hold_s)

@@ -415,6 +415,16 @@ def test_retract_stops_to_tell_joint_friction_from_a_tug():
     assert "hold_measured" in io.calls
     assert [name for _, name, _ in ctx.events].count("retract.tug_check") == 1
 
+    def growing(io, ctx, t):  # a larger reading against the motion after each restart
+        io.touch = HELD
+        runs = io.calls.count("move_linear")
+        io.status = ReachStatus("lift", 0.0, 0.0, 1.0, runs >= 6 and moving(io), False)
+        io.force = (0.0, 0.0, -3.0 - (20.0 * runs if moving(io) and t >= 0.05 else 0.0))
+
+    rec, io, ctx = run_state("retract", growing, 400)
+    assert rec.outcome == "done"
+    assert [name for _, name, _ in ctx.events].count("retract.tug_check") == 5
+
     def person(io, ctx, t):
         friction(io, ctx, t)
         if t >= 0.05:
