@@ -204,7 +204,7 @@ def run_episode(
                     break
         timed_out = t_all_done is None
         outcome, fields = ep.finish(rec, timed_out)
-        if any(a.fault for a in agents):
+        if any(a.fault for a in agents) and outcome not in kind.safety_outcomes:
             outcome = "fault"
         t_end = backend.t_s
         wall = time.perf_counter() - wall0

@@ -72,6 +72,9 @@ class ScenarioKind:
     # how long the loop keeps simulating after every machine has ended (the judge then sees
     # whether the object stays where it is) [s]
     settle_after_done_s: ClassVar[float] = 0.0
+    # judged outcomes that an arm's fault never masks: a drop, a premature release or an
+    # unsafe contact stays the episode's outcome even when a machine also ended in a fault
+    safety_outcomes: ClassVar[tuple[str, ...]] = ()
 
     def normalize_overrides(self, overrides: list[str]) -> list[str]:
         """``--set`` / sweep values a kind spells differently (e.g. ``tilt_deg=random``)."""

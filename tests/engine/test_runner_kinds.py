@@ -31,6 +31,7 @@ class ToyScenario:
     episode_timeout_s: float = spec(1.0, lo=0.01, hi=10.0)
     raise_at_s: float = spec(-1.0, lo=-1.0, hi=10.0, doc="< 0: the state never raises")
     finish_at_s: float = spec(0.3, lo=0.0, hi=10.0)
+    judged: str = spec("", doc="the judge's outcome, whatever the machine did ('': its own)")
     fsm: FsmCfg = spec(FsmCfg())
 
 
@@ -80,7 +81,8 @@ class ToyEpisode(Episode):
 
     def finish(self, rec, timed_out: bool):
         ok = self.agents[0].machine.outcome == "done"
-        return ("success" if ok else "timeout"), {"toy_ticks": self.agents[0].ctx.blackboard
+        judged = self.agents[0].ctx.cfg.judged
+        return judged or ("success" if ok else "timeout"), {"toy_ticks": self.agents[0].ctx.blackboard
                                                    .get("ticks", 0)}
 
 
@@ -95,6 +97,7 @@ class Toy(ScenarioKind):
     name = "toy"
     schema = ToyScenario
     settle_after_done_s = 0.1
+    safety_outcomes = ("drop",)
 
     backends: list[ToyBackend] = []
 
@@ -139,6 +142,17 @@ def test_a_state_that_raises_ends_as_the_outcome_fault():
     assert s["duration_s"] == pytest.approx(0.05 + 0.1, abs=2e-3)  # stopped, then settled
     assert not [r for r in res.records if isinstance(r, TransitionRecord)]
     assert Toy.backends[-1].closed
+
+
+@pytest.mark.parametrize(("judged", "outcome"), [("drop", "drop"), ("timeout", "fault")])
+def test_a_fault_never_masks_a_safety_outcome(judged, outcome):
+    """A machine that ends in a fault makes the episode `fault`, unless the judge found one
+    of the kind's safety outcomes (a drop: harsh-profile CSI seed 532280377 had its receiver
+    stop on its reflex while the giver let the shaft fall, and was reported `fault`)."""
+    s = run_episode(validate_scenario({"kind": "toy", "raise_at_s": 0.05,
+                                       "judged": judged})).summary
+    assert s["outcome"] == outcome
+    assert s["events"]["worker"][0][1] == "fault"
 
 
 def test_episode_timeout_when_the_machine_never_ends():

@@ -15,6 +15,9 @@ BASE = dict(fault=False, touched=False, machine_outcome="failed", in_hand=False,
     ({"machine_outcome": "done", "in_hand": True, "release_reason": "load_taken"}, "success"),
     ({"fault": True, "machine_outcome": "done", "in_hand": True}, "fault"),
     ({"touched": True, "machine_outcome": "done", "in_hand": True}, "wrong_contact"),
+    # a fault never masks a safety outcome
+    ({"touched": True, "fault": True}, "wrong_contact"),
+    ({"fault": True, "release_reason": "pulled", "on_floor": True}, "robot_dropped"),
     ({"release_reason": "early", "on_floor": True}, "human_let_go_early"),
     ({"human_away_holding": True, "released": False, "failure": "grasp:miss"}, "human_kept"),
     # the person let go because of the robot and the object fell: the robot's drop, whatever

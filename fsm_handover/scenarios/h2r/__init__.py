@@ -59,18 +59,19 @@ def judge_outcome(*, fault: bool, touched: bool, machine_outcome: str | None, in
     hand and off the floor, why the person let go (``early``, ``pulled``, ``load_taken``,
     ``late``; None while it holds), whether it holds the object away from the robot, and
     the machine's recorded ``state:reason`` failure."""
-    if fault:
-        return "fault"
+    # the safety outcomes first: a fault never masks a contact or a drop of the robot's doing
     if touched:
         return "wrong_contact"
+    if release_reason not in (None, "early") and not in_hand and on_floor:
+        return "robot_dropped"  # the person let go because of the robot: pulled, load taken
+    if fault:
+        return "fault"
     if machine_outcome == "done" and in_hand and released:
         return "success"
     if release_reason == "early" and not in_hand:
         return "human_let_go_early"
     if human_away_holding and machine_outcome == "failed":
         return "human_kept"
-    if release_reason is not None and not in_hand and on_floor:
-        return "robot_dropped"  # the person let go because of the robot: pulled, load taken
     if machine_outcome == "done":
         return "miss"
     if failure:
@@ -238,6 +239,7 @@ class HumanToRobot(ScenarioKind):
     name = "h2r"
     schema = HumanToRobotScenario
     settle_after_done_s = 0.0
+    safety_outcomes = ("wrong_contact", "robot_dropped")
 
     def normalize_overrides(self, overrides: list[str]) -> list[str]:
         """``tilt_deg=random`` means ``tilt_mode=random`` (the tilt sweep's value); a number

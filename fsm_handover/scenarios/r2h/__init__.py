@@ -144,6 +144,7 @@ class RobotToHuman(ScenarioKind):
     schema = RobotToHumanScenario
     # the person holds the shaft this long after the giver's machine has ended
     settle_after_done_s = 2.0
+    safety_outcomes = ("unsafe_contact", "drop", "premature_release", "excess_force")
 
     def build(self, sc: RobotToHumanScenario, seed: int) -> R2HEpisode:
         from fsm_handover.scenarios.r2h.build import build_giver

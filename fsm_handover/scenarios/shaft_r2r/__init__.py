@@ -154,6 +154,7 @@ class ShaftR2R(ScenarioKind):
     name = "shaft_r2r"
     schema = ShaftScenario
     settle_after_done_s = 0.5
+    safety_outcomes = ("drop", "premature_release", "tug_of_war", "collision")
 
     def build(self, sc: ShaftScenario, seed: int) -> ShaftEpisode:
         from fsm_handover.scenarios.shaft_r2r.build import build_agents
