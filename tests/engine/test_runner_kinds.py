@@ -31,7 +31,7 @@ class ToyScenario:
     episode_timeout_s: float = spec(1.0, lo=0.01, hi=10.0)
     raise_at_s: float = spec(-1.0, lo=-1.0, hi=10.0, doc="< 0: the state never raises")
     finish_at_s: float = spec(0.3, lo=0.0, hi=10.0)
-    judged: str = spec("", doc="the judge's outcome, whatever the machine did ('': its own)")
+    judged: str = spec("", doc="the judge's outcome, whatever the machine did ('': own)")
     fsm: FsmCfg = spec(FsmCfg())
 
 
