@@ -31,7 +31,7 @@ class ToyScenario:
     episode_timeout_s: float = spec(1.0, lo=0.01, hi=10.0)
     raise_at_s: float = spec(-1.0, lo=-1.0, hi=10.0, doc="< 0: the state never raises")
     finish_at_s: float = spec(0.3, lo=0.0, hi=10.0)
-    judged: str = spec("", doc="the judge's outcome, whatever the machine did ('': own)")
+    judged: str = spec("", doc="the judge's outcome, whatever the machine did ('': its own)")
     fsm: FsmCfg = spec(FsmCfg())
 
 
@@ -82,8 +82,8 @@ class ToyEpisode(Episode):
     def finish(self, rec, timed_out: bool):
         ok = self.agents[0].machine.outcome == "done"
         judged = self.agents[0].ctx.cfg.judged
-        return judged or ("success" if ok else "timeout"), {"toy_ticks": self.agents[0].ctx.blackboard
-                                                   .get("ticks", 0)}
+        ticks = self.agents[0].ctx.blackboard.get("ticks", 0)
+        return judged or ("success" if ok else "timeout"), {"toy_ticks": ticks}
 
 
 def machine(sc: ToyScenario) -> StateMachine:
