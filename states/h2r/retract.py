@@ -47,7 +47,6 @@ class Retract(H2RState):
         self._p_goal = np.zeros(3)
         self._tug_since: float | None = None
         self._check_since: float | None = None
-        self._f_moving = np.zeros(3)
         self._checked = 0
 
     def on_enter(self, ctx: AgentContext) -> None:
@@ -83,7 +82,6 @@ class Retract(H2RState):
             if pulled > self.tug_N:
                 ctx.blackboard["tug_N"] = pulled
                 return "tug"
-            self._f_ref = self._f_moving  # the friction seen in motion is no tug
             dp = self._p_goal - np.asarray(io.grip_pose())[:3, 3]
             io.move_linear(dp, self.speed_mps)
             return None
@@ -101,7 +99,7 @@ class Retract(H2RState):
                     return "tug"
                 self._checked += 1
                 self._check_since = ctx.t_s
-                self._f_moving = f
+                self._f_ref = f  # if no pull remains, the friction seen in motion is no tug
                 return None
         if io.reach_status().done:
             return "done"
