@@ -129,16 +129,18 @@ def test_true_forces_against_the_shafts_weight(nominal):
         assert 0.0 <= err["median"] <= err["p95"]
 
 
-def test_release_at_the_first_fsm_tick_beyond_the_threshold(nominal):
-    """The giver releases at the first FSM tick whose estimated f_x is beyond the release
-    threshold, on that value (no late, lagged or mis-signed threshold test). The trace's
-    signals at t are what the machines read at their tick at t, so this is exact: a dip of
-    the estimate between two ticks is not seen by the 100 Hz machine, and must not count."""
+def test_release_at_the_first_fsm_tick_that_confirms_the_pull(nominal):
+    """The giver releases at the first FSM tick that ends a run of ticks, each with the
+    estimated f_x beyond the release threshold, spanning handover.release_confirm_s; on that
+    tick's value (no late, lagged or mis-signed threshold test). The trace's signals at t are
+    what the machines read at their tick at t, so this is exact: a dip of the estimate between
+    two ticks is not seen by the 100 Hz machine, and must not count."""
     out = nominal[1]
     s = json.loads((out / "summary.json").read_text())
     sc = json.loads((out / "scenario.json").read_text())
     threshold = sc["handover"]["release_threshold_N"]
     tick_s = 1.0 / sc["fsm"]["rate_hz"]
+    run = round(sc["handover"]["release_confirm_s"] / tick_s) + 1  # ticks in a confirmed pull
     records = read_trace(out / "trace.jsonl")
     giver = [r for r in records if isinstance(r, TransitionRecord) and r.agent == "giver"]
     t_hold = next(r.t_s for r in giver if r.target == "hold")
@@ -151,7 +153,12 @@ def test_release_at_the_first_fsm_tick_beyond_the_threshold(nominal):
     assert len(f_x) > 10, "no force samples in the hold"
     k_release = round(release.t_s / tick_s)
     assert f_x[k_release] == pytest.approx(s["release_force_N"], abs=1e-3)
-    early = {k * tick_s: f for k, f in f_x.items() if k < k_release and f < threshold}
+
+    def confirmed(k: int) -> bool:
+        return all(k - i in f_x and f_x[k - i] < threshold for i in range(run))
+
+    assert confirmed(k_release)
+    early = [k * tick_s for k in f_x if k < k_release and confirmed(k)]
     assert not early, (release.t_s, threshold, early)
 
 

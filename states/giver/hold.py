@@ -5,7 +5,9 @@ stands still (the receiver cannot touch before it has seen the marker stable for
 ``perception.marker.hold_s``): the model error at the exchange pose with the payload is not
 a pull. The giver stays rigid except along x_e, which becomes compliant when the estimated force
 along it is negative (S_g(1,1) = (1 - sgn f_x)/2, eq. 9), and it releases only when
-f_x < ``handover.release_threshold_N``. A timeout keeps the shaft held (never a drop).
+f_x < ``handover.release_threshold_N`` at every FSM tick over ``handover.release_confirm_s``
+(the threshold crossed and kept: a partner's pull builds and lasts, while a noisy or ringing
+estimate crosses it for a tick). A timeout keeps the shaft held (never a drop).
 """
 
 from __future__ import annotations
@@ -23,7 +25,14 @@ class Hold(State):
 
     outcomes = ("pulled", "lost")
 
+    def __init__(self, name: str = "hold", *, confirm_s: float = 0.0,
+                 timeout_s: float | None = None) -> None:
+        super().__init__(name, timeout_s=timeout_s)
+        self.confirm_s = confirm_s
+        self._below_since: float | None = None
+
     def on_enter(self, ctx: Any) -> None:
+        self._below_since = None
         T = ctx.control.goal.T_base_goal if ctx.control.goal is not None else current_pose(ctx)
         ctx.control.set_goal(MotionGoal(T, mode="giver", label="hold"))
         ctx.blackboard["min_fx_N"] = 0.0
@@ -36,8 +45,14 @@ class Hold(State):
         ctx.blackboard["min_fx_N"] = min(ctx.blackboard["min_fx_N"], f_x)
         if ctx.robot.gripper.width_m < LOST_WIDTH_M:
             return "lost"
-        if f_x < ctx.cfg.handover.release_threshold_N:
+        if f_x >= ctx.cfg.handover.release_threshold_N:
+            self._below_since = None
+            return None
+        if self._below_since is None:
+            self._below_since = ctx.t_s
+        if ctx.t_s - self._below_since >= self.confirm_s - 1e-9:
             ctx.blackboard["release_force_N"] = f_x
+            ctx.blackboard["release_confirmed_s"] = ctx.t_s - self._below_since
             return "pulled"
         return None
 

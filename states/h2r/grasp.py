@@ -11,8 +11,10 @@ class Grasp(H2RState):
     hand settled or such a grip kept for ``grip_hold_s``; ``t_grasped_s`` on the blackboard),
     ``retry`` (settled without it, the first ``retries`` times in an episode: the object was
     not where the reach went, e.g. a person who took it back; the machine backs off and tracks
-    again), ``miss`` (settled without it after that), ``wrong_contact`` (an arm link touches),
-    ``timeout``.
+    again), ``miss`` (settled without it after that), ``wrong_contact`` (an arm link touches,
+    nothing gripped yet: the machine opens the hand and backs away), ``wrong_contact_gripping``
+    (an arm link touches while the hand already grips: the machine keeps the grip, since
+    opening would drop an object the person may have let go of), ``timeout``.
 
     The arm is compliant while the fingers close (the soft joint gains of TakeLoad, switched
     bumplessly): fingers that close on an object off the hand's centre then move the hand to
@@ -20,8 +22,8 @@ class Grasp(H2RState):
     that pull reached the person's 12 N release threshold before the grip held, and the
     bottle fell: lab seed 996269399 at 90 deg)."""
 
-    outcomes = ("grasped", "retry", "miss", "wrong_contact")
-    failures = ("miss", "wrong_contact")
+    outcomes = ("grasped", "retry", "miss", "wrong_contact", "wrong_contact_gripping")
+    failures = ("miss", "wrong_contact", "wrong_contact_gripping")
 
     def __init__(self, name: str = "grasp", *, min_fingers: int = 2, min_close_s: float = 0.25,
                  grip_hold_s: float = 0.2, retries: int = 1, timeout_s: float = 2.0) -> None:
@@ -41,10 +43,10 @@ class Grasp(H2RState):
     def step(self, ctx: AgentContext) -> str | None:
         io = ctx.robot
         tac = io.tactile()
+        gripping = tac.fingers >= self.min_fingers and (tac.palm or tac.fingers >= 3)
         if tac.arm:
             ctx.blackboard["wrong_links"] = tac.links
-            return "wrong_contact"
-        gripping = tac.fingers >= self.min_fingers and (tac.palm or tac.fingers >= 3)
+            return "wrong_contact_gripping" if gripping else "wrong_contact"
         if not gripping:
             self._grip_since = None
         elif self._grip_since is None:

@@ -38,6 +38,7 @@ TRANSITIONS: dict[tuple[str, str], str] = {
     ("back_off", "timeout"): "safe_retreat",
     ("grasp", "miss"): "safe_retreat",
     ("grasp", "wrong_contact"): "safe_retreat",
+    ("grasp", "wrong_contact_gripping"): "safe_hold",
     ("grasp", "timeout"): "safe_retreat",
     ("take_load", "released"): "retract",
     ("take_load", "dropped"): "safe_retreat",

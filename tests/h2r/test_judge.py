@@ -29,6 +29,11 @@ BASE = dict(fault=False, touched=False, machine_outcome="failed", in_hand=False,
      "robot_dropped"),
     ({"release_reason": "late", "on_floor": True, "failure": "take_load:dropped"},
      "robot_dropped"),
+    # an arm link touched while the hand gripped: the machine kept the grip, the robot holds
+    # the object the person let go of on the closing's pull; its own category, not a bare
+    # failure reason
+    ({"release_reason": "pulled", "in_hand": True, "failure": "grasp:wrong_contact_gripping"},
+     "wrong_contact"),
     # still held by the person, or caught off the floor: not a drop
     ({"release_reason": None, "released": False, "failure": "track:lost_track"},
      "lost_track"),

@@ -188,6 +188,10 @@ def _arm_touch(io, ctx, t):
     io.touch = ARM
 
 
+def _arm_touch_gripping(io, ctx, t):  # the wrist knocks what three fingers and the palm hold
+    io.touch = replace(HELD, links=(*HELD.links, "wrist_3_link"), arm=True)
+
+
 def _closing(io, ctx, t):  # one finger touching, the hand never settles: no grip, no end
     io.touch, io.hand = replace(GRIP, fingers=1), HandStatus(True, False, 1.0)
 
@@ -247,6 +251,7 @@ CASES = {
     ("back_off", "done"): (_retreat_done, 100),
     ("back_off", "timeout"): (_retreat_busy, 400),
     ("grasp", "wrong_contact"): (_arm_touch, 100),
+    ("grasp", "wrong_contact_gripping"): (_arm_touch_gripping, 100),
     ("grasp", "timeout"): (_closing, 300),
     ("take_load", "released"): (_released, 100),
     ("take_load", "dropped"): (_dropped, 100),

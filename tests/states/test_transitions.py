@@ -462,7 +462,8 @@ def test_hold_never_releases_on_timeout():
 
 
 def test_release_only_below_threshold():
-    """The giver does not release at -2.9 N (above the -3 N threshold) but does at -3.1 N."""
+    """The giver does not release at -2.9 N (above the -3 N threshold) but does at -3.1 N,
+    once it has read it at every FSM tick over handover.release_confirm_s."""
     machine = giver_machine(SC)
     ctx = make_ctx("giver")
     rec = TraceRecorder()
@@ -478,9 +479,42 @@ def test_release_only_below_threshold():
         ctx.t_s += 0.01
     assert not rec.transitions
     ctx.control.wrench_ee = np.array([-3.1, 0, 0, 0, 0, 0])
+    confirm_ticks = round(SC.handover.release_confirm_s / 0.01)
+    assert confirm_ticks >= 2
+    for _ in range(confirm_ticks):
+        machine.tick(ctx)
+        ctx.t_s += 0.01
+        assert not rec.transitions
     machine.tick(ctx)
     assert rec.transitions[-1].outcome == "pulled"
     assert ctx.blackboard["release_force_N"] == pytest.approx(-3.1)
+    assert ctx.blackboard["release_confirmed_s"] == pytest.approx(SC.handover.release_confirm_s)
+
+
+def test_a_ringing_estimate_is_no_pull():
+    """An estimate that crosses the release threshold for single ticks, however deep (an
+    arm ringing under latency, torque-sensor noise), never releases the shaft; the count
+    starts again at each tick above the threshold. release_confirm_s=0 is the paper's
+    first-tick release."""
+    from dataclasses import replace
+
+    def ring(c, k):  # -8 N every third tick, +6 N between
+        holding_still(c, k)
+        c.control.wrench_ee = np.array([-8.0 if k % 3 == 0 else 6.0, 0, 0, 0, 0, 0])
+
+    for confirm_s, released in ((SC.handover.release_confirm_s, False), (0.0, True)):
+        sc = replace(SC, handover=replace(SC.handover, release_confirm_s=confirm_s))
+        machine = giver_machine(sc)
+        ctx = make_ctx("giver")
+        rec = TraceRecorder()
+        enter(machine, ctx, "hold", rec)
+        for k in range(1, 301):
+            ring(ctx, k)
+            machine.tick(ctx)
+            ctx.t_s += 0.01
+            if rec.transitions:
+                break
+        assert bool(rec.transitions) == released, confirm_s
 
 
 def test_gripper_open_never_reports_empty():
@@ -515,7 +549,10 @@ def test_hold_rebiases_at_standstill_and_never_releases_meanwhile():
         ctx.t_s += 0.01
     assert not rec.transitions
     ctx.control.observer.calibrating = False
-    machine.tick(ctx)
+    for _ in range(round(SC.handover.release_confirm_s / 0.01) + 1):
+        assert not rec.transitions
+        machine.tick(ctx)
+        ctx.t_s += 0.01
     assert rec.transitions[-1].outcome == "pulled"
 
 

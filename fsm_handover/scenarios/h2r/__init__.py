@@ -76,7 +76,8 @@ def judge_outcome(*, fault: bool, touched: bool, machine_outcome: str | None, in
         return "miss"
     if failure:
         state, reason = failure.split(":", 1)
-        return {"dropped": "miss", "timeout": f"timeout_{state}"}.get(reason, reason)
+        return {"dropped": "miss", "timeout": f"timeout_{state}",
+                "wrong_contact_gripping": "wrong_contact"}.get(reason, reason)
     return "episode_timeout"
 
 

@@ -55,6 +55,10 @@ class R2HHandoverCfg:
     """The giver's exchange: thresholds (the robot-to-robot paper's), planning, judging."""
 
     release_threshold_N: float = spec(-3.0, lo=-100.0, hi=0.0, doc="giver f_x below this")
+    release_confirm_s: float = spec(
+        0.03, lo=0.0, hi=1.0,
+        doc="... at every FSM tick for this long before the giver releases (a pull lasts; "
+            "a noisy or ringing estimate crosses the threshold for a tick); 0 = first tick")
     transport_speed_mps: float = spec(0.25, lo=0.01, hi=1.5)
     hold_timeout_s: float = spec(15.0, lo=0.1, hi=600.0, doc="no pull within this: the "
                                                              "giver keeps holding")

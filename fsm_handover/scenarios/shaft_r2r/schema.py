@@ -98,6 +98,10 @@ class HandoverCfg:
 
     contact_threshold_N: float = spec(-1.0, lo=-100.0, hi=0.0, doc="receiver f_z below this")
     release_threshold_N: float = spec(-3.0, lo=-100.0, hi=0.0, doc="giver f_x below this")
+    release_confirm_s: float = spec(
+        0.03, lo=0.0, hi=1.0,
+        doc="... at every FSM tick for this long before the giver releases (a pull lasts; "
+            "a noisy or ringing estimate crosses the threshold for a tick); 0 = first tick")
     approach_standoff_m: float = spec(
         0.21, lo=0.05, hi=1.0, doc="receiver TCP start, from the giver TCP along the shaft axis"
     )
