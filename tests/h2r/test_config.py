@@ -59,3 +59,17 @@ def test_the_reach_watch_is_a_scenario_key():
 
     assert reach_of([]) is None
     assert reach_of(["states.reach_watch_moved_m=0.05"]) == 0.05
+
+
+def test_the_hand_speed_is_a_scenario_key():
+    """`controllers.hand_speed_radps` and `controllers.hand_force_limit_Nm` reach the hand's
+    motor settings (pure configuration: no cell is built)."""
+    from fsm_handover.scenarios.h2r.build import cell_config
+    from fsm_handover.scenarios.h2r.presentation import sample_presentation
+
+    sc = load_scenario(EXAMPLE, ["controllers.hand_speed_radps=1.5",
+                                 "controllers.hand_force_limit_Nm=0.3"])
+    hand = cell_config(sc, sample_presentation(sc, 1), 1).hand
+    assert (hand.max_velocity_radps, hand.force_limit_Nm) == (1.5, 0.3)
+    with pytest.raises(ConfigError, match="hand_speed_radps"):
+        load_scenario(EXAMPLE, ["controllers.hand_speed_radps=0"])

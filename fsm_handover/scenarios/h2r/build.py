@@ -61,7 +61,8 @@ def cell_config(sc: HumanToRobotScenario, pres: Presentation, seed: int) -> Any:
             withdraw_after_s=h.withdraw_after_s, pull_back_m=h.pull_back_m,
             represent_pause_s=h.represent_pause_s, represent_shift_m=h.represent_shift_m,
         ),
-        hand=HandConfig(force_limit_Nm=sc.controllers.hand_force_limit_Nm),
+        hand=HandConfig(force_limit_Nm=sc.controllers.hand_force_limit_Nm,
+                        max_velocity_radps=sc.controllers.hand_speed_radps),
         seed=int(seed),
         reality=world_draw(sc.reality, seed),
     )

@@ -104,6 +104,9 @@ class H2RControllersCfg:
 
     ik_every: int = spec(4, lo=1, hi=50, doc="control ticks per reach-QP solve")
     hand_force_limit_Nm: float = spec(0.4, lo=0.05, hi=5.0)
+    hand_speed_radps: float = spec(
+        6.0, lo=0.1, hi=20.0, doc="the hand's joint speed limit, closing and opening: a slower "
+                                  "close pushes the object less before the grip holds")
     margin_m: float = spec(0.03, lo=0.0, hi=0.2, doc="kept from the human hand")
     compliant_scale: float = spec(0.25, lo=0.01, hi=1.0)
     reach: Literal["qp", "policy"] = spec("qp", doc="the reach: model-based QP or a policy")
