@@ -53,12 +53,7 @@ class ClassModel:
 
 
 CLASS_MODELS: dict[str, ClassModel] = {
-    # the bottle's grasp point 11.5 cm below its top, 5 cm below the shoulder of its neck
-    # (was 9.8 cm): the hand's fingers spread along the axis, and with the point 1-2 cm off
-    # towards the neck (camera and calibration error under `lab`) the upper finger closed on
-    # the shoulder and pushed the bottle out of the person's grip, who let go on that pull
-    # before the grip held (lab seed 233227757 at 30 deg: a drop)
-    "bottle": ClassModel(0.032, 0.30, 0.115, 0.055, 0.06),
+    "bottle": ClassModel(0.032, 0.30, 0.098, 0.055, 0.06),
     "banana": ClassModel(0.019, 0.15, 0.080, 0.0, 0.0),
 }
 
