@@ -132,7 +132,7 @@ def receiver_machine(sc: ShaftScenario) -> StateMachine:
     states = [
         WaitStableMarker("wait_marker", timeout_s=h.marker_timeout_s),
         make_align("align"),
-        ApproachUntilContact("approach"),
+        ApproachUntilContact("approach", confirm_s=h.contact_confirm_s),
         Close("close"),
         PullAway("pull_away", timeout_s=h.hold_timeout_s),
         BackOff("back_off"),

@@ -1,7 +1,11 @@
 """ApproachUntilContact: move along the shaft axis, compliant (S_r = I6), until f_z < -1 N.
 
 First it stands still for ``handover.rebias_s`` while its observer's bias is re-estimated at
-the aligned pose (the model error there is not a contact), then it moves.
+the aligned pose (the model error there is not a contact), then it moves. The contact is the
+estimate beyond the threshold at every FSM tick over ``handover.contact_confirm_s``: a noisy
+torque sensor crosses -1 N for single ticks (at 0.8 Nm of torque noise 2 of 5 CSI receivers,
+at 1.6 Nm 3 of 3, "touched" within 0.3 s of starting, closed on nothing and ended
+``receiver_missed``), a touch lasts.
 """
 
 from __future__ import annotations
@@ -21,8 +25,15 @@ class ApproachUntilContact(State):
 
     outcomes = ("contact", "no_contact")
 
+    def __init__(self, name: str = "approach", *, confirm_s: float = 0.0,
+                 timeout_s: float | None = None) -> None:
+        super().__init__(name, timeout_s=timeout_s)
+        self.confirm_s = confirm_s
+        self._below_since: float | None = None
+
     def on_enter(self, ctx: Any) -> None:
         self._moving = False
+        self._below_since = None
         if start_rebias(ctx):  # stand still while the bias is re-estimated, then move
             ctx.control.set_goal(MotionGoal(current_pose(ctx), label="rebias"))
         else:
@@ -41,10 +52,15 @@ class ApproachUntilContact(State):
                 return None
             self._move(ctx)
         f_z = float(ctx.control.wrench_ee[2])
-        if f_z < ctx.cfg.handover.contact_threshold_N:
-            ctx.blackboard["contact_force_N"] = f_z
-            ctx.blackboard["contact_t_s"] = ctx.t_s
-            return "contact"
+        if f_z >= ctx.cfg.handover.contact_threshold_N:
+            self._below_since = None
+        else:
+            if self._below_since is None:
+                self._below_since = ctx.t_s
+            if ctx.t_s - self._below_since >= self.confirm_s - 1e-9:
+                ctx.blackboard["contact_force_N"] = f_z
+                ctx.blackboard["contact_t_s"] = self._below_since  # when the touch began
+                return "contact"
         if ctx.control.trajectory_done:
             return "no_contact"
         return None

@@ -598,6 +598,43 @@ def test_approach_stands_still_while_rebiasing_then_moves():
     assert not rec.transitions
 
 
+def test_a_noisy_estimate_is_no_contact():
+    """The approach concludes contact only on an estimate beyond the contact threshold at
+    every FSM tick over handover.contact_confirm_s: single-tick dips to -4 N (torque-sensor
+    noise) never do, a lasting -1.5 N does, after that window; 0 is the first tick."""
+    from dataclasses import replace
+
+    confirm_ticks = round(SC.handover.contact_confirm_s / 0.01)
+    assert confirm_ticks >= 2
+    for confirm_s in (SC.handover.contact_confirm_s, 0.0):
+        sc = replace(SC, handover=replace(SC.handover, contact_confirm_s=confirm_s))
+        machine = receiver_machine(sc)
+        ctx = make_ctx("receiver")
+        ctx.control.observer.calibrating = False
+        rec = TraceRecorder()
+        enter(machine, ctx, "approach", rec)
+        ctx.control.trajectory_done = False
+        for k in range(1, 200):
+            ctx.control.wrench_ee = np.array([0, 0, -4.0 if k % 3 == 0 else 0.5, 0, 0, 0])
+            machine.tick(ctx)
+            ctx.t_s += 0.01
+            if rec.transitions:
+                break
+        assert bool(rec.transitions) == (confirm_s == 0.0), confirm_s
+        if confirm_s == 0.0:
+            continue
+        ctx.control.wrench_ee = np.array([0, 0, -1.5, 0, 0, 0])
+        t0 = ctx.t_s
+        for _ in range(confirm_ticks):
+            machine.tick(ctx)
+            ctx.t_s += 0.01
+            assert not rec.transitions
+        machine.tick(ctx)
+        assert rec.transitions[-1].outcome == "contact"
+        assert ctx.blackboard["contact_force_N"] == pytest.approx(-1.5)
+        assert ctx.blackboard["contact_t_s"] == pytest.approx(t0)
+
+
 def _pull_steps(ctx, machine, rec, f_of_k, n=400):
     ctx.robot.gripper.width_m = 0.046
     for k in range(n):

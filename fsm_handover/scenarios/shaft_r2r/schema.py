@@ -97,6 +97,11 @@ class HandoverCfg:
     """Thresholds and limits of the physical exchange (defaults: the paper's)."""
 
     contact_threshold_N: float = spec(-1.0, lo=-100.0, hi=0.0, doc="receiver f_z below this")
+    contact_confirm_s: float = spec(
+        0.03, lo=0.0, hi=1.0,
+        doc="... at every FSM tick for this long before the receiver's approach concludes "
+            "contact (a touch lasts; torque-sensor noise crosses the threshold for a tick); "
+            "0 = first tick")
     release_threshold_N: float = spec(-3.0, lo=-100.0, hi=0.0, doc="giver f_x below this")
     release_confirm_s: float = spec(
         0.03, lo=0.0, hi=1.0,
