@@ -89,7 +89,10 @@ def giver_machine(sc: ShaftScenario, *, plan_exchange: State | None = None) -> S
         make_grasp("grasp"),
         WaitGripper("recover", "open"),
         Transport("transport", timeout_s=30.0),
-        Hold("hold", confirm_s=h.release_confirm_s, timeout_s=h.hold_timeout_s),
+        Hold("hold", confirm_s=h.release_confirm_s,
+             noise_check_s=getattr(h, "noise_check_s", 0.0),
+             noise_limit_N=getattr(h, "noise_limit_N", float("inf")),
+             timeout_s=h.hold_timeout_s),
         Release("release", clear_m=h.release_clear_m),
         Retreat("retreat"),
     ]

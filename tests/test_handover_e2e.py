@@ -147,6 +147,8 @@ def test_release_at_the_first_fsm_tick_that_confirms_the_pull(nominal):
     release = next(r for r in giver if r.source == "hold")
     assert (release.outcome, release.target) == ("pulled", "release")
     assert s["release_force_N"] < threshold
+    # the hold's noise check found the estimate quiet enough to be trusted with a release
+    assert 0.0 <= s["giver_hold_noise_N"] <= sc["handover"]["noise_limit_N"]
     f_x = {round(r.t_s / tick_s): r.value[0] for r in records if isinstance(r, SignalRecord)
            and r.agent == "giver" and r.name == "wrench_ee_N"
            and t_hold < r.t_s <= release.t_s + 1e-9}

@@ -8,11 +8,22 @@ along it is negative (S_g(1,1) = (1 - sgn f_x)/2, eq. 9), and it releases only w
 f_x < ``handover.release_threshold_N`` at every FSM tick over ``handover.release_confirm_s``
 (the threshold crossed and kept: a partner's pull builds and lasts, while a noisy or ringing
 estimate crosses it for a tick). A timeout keeps the shaft held (never a drop).
+
+Before it trusts its estimate with a release, the giver measures the estimate's own scatter
+over ``handover.noise_check_s`` after the re-estimation, while no partner can touch yet (the
+receiver waits for the marker to be still for 0.5 s and then aligns for seconds). Where the
+standard deviation of f_x exceeds ``handover.noise_limit_N`` a pull cannot be told from the
+sensor's noise: the giver notes ``hold.too_noisy`` and never releases on force (it keeps the
+shaft until its timeout, a safe hold). Measured on CSI seed 3767400454 over 0.5 s: 0.03 N
+under `lab`, 0.19 / 0.79 / 2.17 N at 1.6 / 3.2 / 6.4 Nm of torque noise; at 6.4 Nm two of
+four givers released to nobody even with the 30 ms confirmation.
 """
 
 from __future__ import annotations
 
 from typing import Any
+
+import numpy as np
 
 from fsm_handover.controllers import MotionGoal
 from fsm_handover.machine import State
@@ -26,13 +37,20 @@ class Hold(State):
     outcomes = ("pulled", "lost")
 
     def __init__(self, name: str = "hold", *, confirm_s: float = 0.0,
+                 noise_check_s: float = 0.0, noise_limit_N: float = float("inf"),
                  timeout_s: float | None = None) -> None:
         super().__init__(name, timeout_s=timeout_s)
         self.confirm_s = confirm_s
+        self.noise_check_s, self.noise_limit_N = float(noise_check_s), float(noise_limit_N)
         self._below_since: float | None = None
+        self._check: list[float] = []
+        self._check_t0: float | None = None
+        self._trusted: bool | None = None
 
     def on_enter(self, ctx: Any) -> None:
         self._below_since = None
+        self._check, self._check_t0 = [], None
+        self._trusted = None if self.noise_check_s > 0 else True
         T = ctx.control.goal.T_base_goal if ctx.control.goal is not None else current_pose(ctx)
         ctx.control.set_goal(MotionGoal(T, mode="giver", label="hold"))
         ctx.blackboard["min_fx_N"] = 0.0
@@ -45,6 +63,20 @@ class Hold(State):
         ctx.blackboard["min_fx_N"] = min(ctx.blackboard["min_fx_N"], f_x)
         if ctx.robot.gripper.width_m < LOST_WIDTH_M:
             return "lost"
+        if self._trusted is None:  # still measuring the estimate's scatter
+            if self._check_t0 is None:
+                self._check_t0 = ctx.t_s
+            self._check.append(f_x)
+            if ctx.t_s - self._check_t0 >= self.noise_check_s - 1e-9:
+                sd = float(np.std(self._check))
+                ctx.blackboard["hold_noise_N"] = sd
+                self._trusted = sd <= self.noise_limit_N
+                if not self._trusted:
+                    ctx.note("hold.too_noisy", f"f_x std {sd:.2f} N over "
+                                               f"{self.noise_check_s:.2f} s")
+            return None
+        if not self._trusted:
+            return None
         if f_x >= ctx.cfg.handover.release_threshold_N:
             self._below_since = None
             return None

@@ -224,9 +224,12 @@ def detect_none(ctx, k):
     ctx.perception.grasp_estimator.estimate = None
 
 
-def pulled(ctx, k):
+QUIET_TICKS = round(SC.handover.noise_check_s / 0.01) + 5  # the hold's check of its estimate
+
+
+def pulled(ctx, k):  # a pull once the giver has checked its estimate's scatter
     ctx.robot.gripper.width_m = 0.024
-    ctx.control.wrench_ee = np.array([-4.0 if k > 5 else 0.0, 0, 0, 0, 0, 0])
+    ctx.control.wrench_ee = np.array([-4.0 if k > QUIET_TICKS else 0.0, 0, 0, 0, 0, 0])
 
 
 def holding_still(ctx, k):
@@ -498,9 +501,10 @@ def test_a_ringing_estimate_is_no_pull():
     first-tick release."""
     from dataclasses import replace
 
-    def ring(c, k):  # -8 N every third tick, +6 N between
+    def ring(c, k):  # -8 N every third tick, +6 N between, after a quiet check
         holding_still(c, k)
-        c.control.wrench_ee = np.array([-8.0 if k % 3 == 0 else 6.0, 0, 0, 0, 0, 0])
+        if k > QUIET_TICKS:
+            c.control.wrench_ee = np.array([-8.0 if k % 3 == 0 else 6.0, 0, 0, 0, 0, 0])
 
     for confirm_s, released in ((SC.handover.release_confirm_s, False), (0.0, True)):
         sc = replace(SC, handover=replace(SC.handover, release_confirm_s=confirm_s))
@@ -508,7 +512,7 @@ def test_a_ringing_estimate_is_no_pull():
         ctx = make_ctx("giver")
         rec = TraceRecorder()
         enter(machine, ctx, "hold", rec)
-        for k in range(1, 301):
+        for k in range(1, 301 + QUIET_TICKS):
             ring(ctx, k)
             machine.tick(ctx)
             ctx.t_s += 0.01
@@ -549,11 +553,43 @@ def test_hold_rebiases_at_standstill_and_never_releases_meanwhile():
         ctx.t_s += 0.01
     assert not rec.transitions
     ctx.control.observer.calibrating = False
-    for _ in range(round(SC.handover.release_confirm_s / 0.01) + 1):
+    check = round(SC.handover.noise_check_s / 0.01) + 1  # a steady -10 N scatters by 0 N
+    for _ in range(check + round(SC.handover.release_confirm_s / 0.01) + 1):
         assert not rec.transitions
         machine.tick(ctx)
         ctx.t_s += 0.01
     assert rec.transitions[-1].outcome == "pulled"
+
+
+def test_a_giver_whose_estimate_scatters_never_releases():
+    """The hold measures its estimate's scatter over handover.noise_check_s after the
+    re-estimation: scattering more than handover.noise_limit_N (here +-2 N, std 2 N over a
+    1 N limit) it notes hold.too_noisy and never releases, not even on a lasting -10 N: it
+    keeps the shaft until its timeout (receiver_absent, holding rigidly). Within the limit
+    (+-0.5 N) the same pull releases it."""
+    for amp, released in ((2.0, False), (0.5, True)):
+        machine = giver_machine(SC)
+        ctx = make_ctx("giver")
+        rec = TraceRecorder()
+        enter(machine, ctx, "hold", rec)
+
+        def script(c, k, amp=amp):
+            holding_still(c, k)
+            quiet = k <= QUIET_TICKS
+            f = (amp if k % 2 else -amp) if quiet else -10.0
+            c.control.wrench_ee = np.array([f, 0, 0, 0, 0, 0])
+
+        r = run_until(machine, ctx, rec, script, max_ticks=round(SC.handover.hold_timeout_s
+                                                                   / 0.01) + 10)
+        if released:
+            assert (r.outcome, r.target) == ("pulled", "release")
+            assert ctx.blackboard["hold_noise_N"] == pytest.approx(0.5, abs=0.02)
+            assert not any(e[1] == "hold.too_noisy" for e in ctx.events)
+        else:
+            assert (r.outcome, r.target) == ("timeout", "receiver_absent")
+            assert ctx.blackboard["hold_noise_N"] == pytest.approx(2.0, abs=0.02)
+            assert [e[1] for e in ctx.events] == ["hold.too_noisy"]
+            assert ctx.control.goal.label == "keep_holding"
 
 
 def test_release_with_a_clearance_leaves_before_the_gripper_is_fully_open():

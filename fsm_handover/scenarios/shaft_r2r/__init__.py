@@ -116,6 +116,8 @@ class ShaftEpisode(Episode):
             "reality": _reality_values(self.sc),
             "peak_force_N": {k: round(v, 3) for k, v in self.peak_N.items()},
             "release_force_N": self.agents[0].ctx.blackboard.get("release_force_N"),
+            # the scatter (std) of the giver's f_x in its hold's noise check [N]
+            "giver_hold_noise_N": self.agents[0].ctx.blackboard.get("hold_noise_N"),
             "contact_time_s": None if contact is None else contact.t_s,
             "object_dropped": m.fell,
             "collisions": [list(c) for c in m.collisions],

@@ -96,6 +96,14 @@ class PerceptionCfg:
 class HandoverCfg:
     """Thresholds and limits of the physical exchange (defaults: the paper's)."""
 
+    noise_check_s: float = spec(
+        0.3, lo=0.0, hi=5.0,
+        doc="giver: after the hold's re-estimation, measure the scatter of f_x this long "
+            "before trusting it with a release (no partner touches yet); 0 = off")
+    noise_limit_N: float = spec(
+        1.0, lo=0.01, hi=100.0,
+        doc="giver: f_x scattering more than this (std, N) is no pull sensor: it never "
+            "releases on force, it keeps the shaft (event hold.too_noisy)")
     contact_threshold_N: float = spec(-1.0, lo=-100.0, hi=0.0, doc="receiver f_z below this")
     contact_confirm_s: float = spec(
         0.03, lo=0.0, hi=1.0,
