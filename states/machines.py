@@ -8,7 +8,7 @@ from fsm_handover.machine import TIMEOUT, Branch, CompositeState, State, StateMa
 from fsm_handover.scenarios.shaft_r2r.schema import ShaftScenario
 from fsm_handover.states.giver.detect import Detect
 from fsm_handover.states.giver.grasp import make_grasp
-from fsm_handover.states.giver.hold import Hold, keep_holding
+from fsm_handover.states.giver.hold import Hold, keep_holding, withdraw_object
 from fsm_handover.states.giver.release import Release
 from fsm_handover.states.giver.retreat import Retreat
 from fsm_handover.states.giver.transport import Transport
@@ -90,8 +90,7 @@ def giver_machine(sc: ShaftScenario, *, plan_exchange: State | None = None) -> S
         WaitGripper("recover", "open"),
         Transport("transport", timeout_s=30.0),
         Hold("hold", confirm_s=h.release_confirm_s,
-             noise_check_s=getattr(h, "noise_check_s", 0.0),
-             noise_limit_N=getattr(h, "noise_limit_N", float("inf")),
+             noise_check_s=h.noise_check_s, noise_limit_N=h.noise_limit_N,
              timeout_s=h.hold_timeout_s),
         Release("release", clear_m=h.release_clear_m),
         Retreat("retreat"),
@@ -113,6 +112,8 @@ def giver_machine(sc: ShaftScenario, *, plan_exchange: State | None = None) -> S
         ("hold", "pulled"): "release",
         ("hold", "lost"): "object_lost",
         ("hold", "timeout"): Branch("receiver_absent", action=keep_holding),
+        # no usable pull sensor: never a release; a robot partner finds it held
+        ("hold", "too_noisy"): Branch("receiver_absent", action=keep_holding),
         ("release", "settled"): "retreat",
         ("release", "timeout"): "retreat",
         ("retreat", "arrived"): "done",
@@ -125,6 +126,8 @@ def giver_machine(sc: ShaftScenario, *, plan_exchange: State | None = None) -> S
         table[("detect", "found")] = plan_exchange.name
         table[(plan_exchange.name, "planned")] = "grasp"
         table[(plan_exchange.name, "timeout")] = Branch("receiver_absent", action=keep_holding)
+        # a person would pull on what is never let go: take it back out of reach
+        table[("hold", "too_noisy")] = Branch("receiver_absent", action=withdraw_object)
     return StateMachine(states, table, initial="detect", final=GIVER_FINALS, name="giver",
                         max_chain=sc.fsm.max_chain)
 

@@ -13,10 +13,12 @@ Before it trusts its estimate with a release, the giver measures the estimate's 
 over ``handover.noise_check_s`` after the re-estimation, while no partner can touch yet (the
 receiver waits for the marker to be still for 0.5 s and then aligns for seconds). Where the
 standard deviation of f_x exceeds ``handover.noise_limit_N`` a pull cannot be told from the
-sensor's noise: the giver notes ``hold.too_noisy`` and never releases on force (it keeps the
-shaft until its timeout, a safe hold). Measured on CSI seed 3767400454 over 0.5 s: 0.03 N
-under `lab`, 0.19 / 0.79 / 2.17 N at 1.6 / 3.2 / 6.4 Nm of torque noise; at 6.4 Nm two of
-four givers released to nobody even with the 30 ms confirmation.
+sensor's noise: the giver notes ``hold.too_noisy`` and leaves the hold by the outcome
+``too_noisy`` without a release (the machine keeps the object: held where it is for a robot
+partner, withdrawn from a person, who would otherwise pull on an object that is never let
+go). Measured on CSI seed 3767400454 over 0.5 s: 0.03 N under `lab`, 0.19 / 0.79 / 2.17 N at
+1.6 / 3.2 / 6.4 Nm of torque noise; at 6.4 Nm two of four givers released to nobody even with
+the 30 ms confirmation.
 """
 
 from __future__ import annotations
@@ -32,9 +34,10 @@ from fsm_handover.states.motion import current_pose, start_rebias
 
 
 class Hold(State):
-    """Wait for the receiver's pull; ``pulled`` when f_x crosses the release threshold."""
+    """Wait for the receiver's pull; ``pulled`` when f_x crosses the release threshold (and
+    stays beyond it); ``too_noisy`` when the noise check finds no usable pull sensor."""
 
-    outcomes = ("pulled", "lost")
+    outcomes = ("pulled", "lost", "too_noisy")
 
     def __init__(self, name: str = "hold", *, confirm_s: float = 0.0,
                  noise_check_s: float = 0.0, noise_limit_N: float = float("inf"),
@@ -74,8 +77,7 @@ class Hold(State):
                 if not self._trusted:
                     ctx.note("hold.too_noisy", f"f_x std {sd:.2f} N over "
                                                f"{self.noise_check_s:.2f} s")
-            return None
-        if not self._trusted:
+                    return "too_noisy"
             return None
         if f_x >= ctx.cfg.handover.release_threshold_N:
             self._below_since = None
@@ -93,3 +95,15 @@ class Hold(State):
 def keep_holding(ctx: Any, record: Any) -> None:
     """Transition action to the safe final state: hold the shaft rigidly where it is."""
     ctx.control.set_goal(MotionGoal(current_pose(ctx), label="keep_holding"))
+
+
+def withdraw_object(ctx: Any, record: Any, back_m: float = 0.15) -> None:
+    """Transition action to the safe final state when a person is the partner: keep the
+    object and take it ``back_m`` [m] back towards the robot's base, level, at a walking
+    pace (a person reaching for it sees it leave and stops: the taker gives up on an object
+    that moved 3 cm)."""
+    T = current_pose(ctx)
+    d = -np.array([T[0, 3], T[1, 3], 0.0])
+    d /= max(float(np.linalg.norm(d)), 1e-9)
+    T[:3, 3] += back_m * d
+    ctx.control.set_goal(MotionGoal(T, v_max_mps=0.1, label="withdraw"))

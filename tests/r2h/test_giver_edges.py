@@ -15,6 +15,7 @@ import sys
 from dataclasses import fields
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from fsm_handover.scenarios import default_scenario
@@ -68,3 +69,28 @@ def test_r2h_giver_transition(edge):
     ctx.knowledge = R2HKnowledge(**{f.name: getattr(kn, f.name) for f in fields(kn)})
     R2R_T.drive_edge(giver_machine_for(R2H), ctx, agent, path, outcome, target,
                      SHARED[(path, outcome, target)])
+
+
+def test_a_noisy_giver_takes_the_object_back_from_the_person():
+    """On the r2h machine the hold's `too_noisy` (no usable pull sensor) ends in
+    receiver_absent with the object kept and withdrawn 0.15 m towards the robot's base, level,
+    never a release: a person would pull on an object that is never let go (at 6.4 Nm of
+    torque noise the kept shaft met a pull over the 25 N bound, `excess_force`)."""
+    ctx = R2R_T.make_ctx("giver")
+    kn = ctx.knowledge
+    ctx.knowledge = R2HKnowledge(**{f.name: getattr(kn, f.name) for f in fields(kn)})
+    T0 = np.eye(4)
+    T0[:3, 3] = [0.6, 0.3, 0.4]
+    ctx.control.status.T_base_ee = T0
+    machine = giver_machine_for(R2H)
+    rec = R2R_T.TraceRecorder()
+    R2R_T.enter(machine, ctx, "hold", rec)
+    r = R2R_T.run_until(machine, ctx, rec, R2R_T.scattering, max_ticks=200)
+    assert (r.source, r.outcome, r.target) == ("hold", "too_noisy", "receiver_absent")
+    goal = ctx.control.goal
+    assert goal.label == "withdraw"
+    d = goal.T_base_goal[:3, 3] - T0[:3, 3]
+    assert np.linalg.norm(d) == pytest.approx(0.15)
+    assert d[2] == pytest.approx(0.0)
+    assert np.dot(d[:2], T0[:2, 3]) < 0  # towards the base
+    assert "open" not in ctx.robot.gripper.commands

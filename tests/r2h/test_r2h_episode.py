@@ -38,6 +38,7 @@ def test_steady_person_takes_the_shaft(tmp_path):
         ("retreat", "arrived", "done")]
     assert s["released_while_human_held"] is True
     assert s["release_force_N"] < -3.0
+    assert 0.0 <= s["giver_hold_noise_N"] <= sc.handover.noise_limit_N  # trusted estimate
     assert 3.0 < s["pull_at_release_N"] < s["pull_peak_N"]
     assert s["held_after_release_s"] >= 1.0
     assert s["max_slip_m"] < 0.01

@@ -237,6 +237,11 @@ def holding_still(ctx, k):
     ctx.control.wrench_ee = np.zeros(6)
 
 
+def scattering(ctx, k):  # +-2 N, tick by tick, through the hold's noise check
+    holding_still(ctx, k)
+    ctx.control.wrench_ee = np.array([2.0 if k % 2 else -2.0, 0, 0, 0, 0, 0])
+
+
 def marker_visible(ctx, k):
     ctx.perception.marker_tracker.visible = True
 
@@ -356,6 +361,7 @@ GIVER_EDGES = {
     ("hold", "pulled", "release"): Drive("hold", pulled),
     ("hold", "lost", "object_lost"): Drive("hold", width(0.0)),
     ("hold", "timeout", "receiver_absent"): Drive("hold", holding_still),
+    ("hold", "too_noisy", "receiver_absent"): Drive("hold", scattering),
     ("release", "settled", "retreat"): Drive("release", width(0.08), check=payload_cleared),
     ("release", "timeout", "retreat"): Drive("release", oscillating(0.02, 0.08)),
     ("retreat", "arrived", "done"): Drive("retreat", arrive),
@@ -563,10 +569,10 @@ def test_hold_rebiases_at_standstill_and_never_releases_meanwhile():
 
 def test_a_giver_whose_estimate_scatters_never_releases():
     """The hold measures its estimate's scatter over handover.noise_check_s after the
-    re-estimation: scattering more than handover.noise_limit_N (here +-2 N, std 2 N over a
-    1 N limit) it notes hold.too_noisy and never releases, not even on a lasting -10 N: it
-    keeps the shaft until its timeout (receiver_absent, holding rigidly). Within the limit
-    (+-0.5 N) the same pull releases it."""
+    re-estimation: scattering more than handover.noise_limit_N (+-2 N, std 2 N over a 1 N
+    limit) it notes hold.too_noisy and leaves by `too_noisy` to receiver_absent with the
+    keep-holding action, never through a release, however the estimate goes on. Within the
+    limit (+-0.5 N) a lasting -10 N after the check releases it."""
     for amp, released in ((2.0, False), (0.5, True)):
         machine = giver_machine(SC)
         ctx = make_ctx("giver")
@@ -575,21 +581,21 @@ def test_a_giver_whose_estimate_scatters_never_releases():
 
         def script(c, k, amp=amp):
             holding_still(c, k)
-            quiet = k <= QUIET_TICKS
-            f = (amp if k % 2 else -amp) if quiet else -10.0
+            f = (amp if k % 2 else -amp) if k <= QUIET_TICKS else -10.0
             c.control.wrench_ee = np.array([f, 0, 0, 0, 0, 0])
 
-        r = run_until(machine, ctx, rec, script, max_ticks=round(SC.handover.hold_timeout_s
-                                                                   / 0.01) + 10)
+        r = run_until(machine, ctx, rec, script, max_ticks=QUIET_TICKS + 100)
         if released:
             assert (r.outcome, r.target) == ("pulled", "release")
             assert ctx.blackboard["hold_noise_N"] == pytest.approx(0.5, abs=0.02)
             assert not any(e[1] == "hold.too_noisy" for e in ctx.events)
         else:
-            assert (r.outcome, r.target) == ("timeout", "receiver_absent")
+            assert (r.outcome, r.target) == ("too_noisy", "receiver_absent")
+            assert r.t_s == pytest.approx(SC.handover.noise_check_s, abs=0.011)
             assert ctx.blackboard["hold_noise_N"] == pytest.approx(2.0, abs=0.02)
             assert [e[1] for e in ctx.events] == ["hold.too_noisy"]
             assert ctx.control.goal.label == "keep_holding"
+            assert "open" not in ctx.robot.gripper.commands
 
 
 def test_release_with_a_clearance_leaves_before_the_gripper_is_fully_open():

@@ -120,6 +120,8 @@ class R2HEpisode(Episode):
             "time_touch_to_release_s": (None if t_rel is None or m.t_hand_touch_s is None
                                         else round(t_rel - m.t_hand_touch_s, 4)),
             "release_force_N": bb.get("release_force_N"),
+            # the scatter (std) of the giver's f_x in its hold's noise check [N]
+            "giver_hold_noise_N": bb.get("hold_noise_N"),
             "pull_at_release_N": m.pull_at_release_N,
             "released_while_human_held": m.released_while_human_held,
             "held_after_release_s": round(m.held_for_s(t_end), 4),
