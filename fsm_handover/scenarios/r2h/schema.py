@@ -15,7 +15,14 @@ from typing import Literal
 
 from fsm_handover.config import ControllersCfg, DetectorCfg, FsmCfg, PoseCfg, spec
 from fsm_handover.reality import RealityCfg
-from fsm_handover.scenarios.shaft_r2r.schema import SHAFTS, RobotCfg, ShaftBackendCfg
+from fsm_handover.scenarios.shaft_r2r.schema import (
+    SHAFTS,
+    RobotCfg,
+    ShaftBackendCfg,
+    noise_check_spec,
+    noise_limit_spec,
+    release_confirm_spec,
+)
 from fsm_handover.sim_backends.taking_human import BEHAVIOURS
 
 
@@ -55,19 +62,10 @@ class R2HHandoverCfg:
     """The giver's exchange: thresholds (the robot-to-robot paper's), planning, judging."""
 
     release_threshold_N: float = spec(-3.0, lo=-100.0, hi=0.0, doc="giver f_x below this")
-    noise_check_s: float = spec(
-        0.3, lo=0.0, hi=5.0,
-        doc="giver: after the hold's re-estimation, measure the scatter of f_x this long "
-            "before trusting it with a release (the person waits for the object to be "
-            "still for 0.5 s, then reaches for 1 s); 0 = off")
-    noise_limit_N: float = spec(
-        1.0, lo=0.01, hi=100.0,
-        doc="giver: f_x scattering more than this (std, N) is no pull sensor: it never "
-            "releases on force, it keeps the object (event hold.too_noisy)")
-    release_confirm_s: float = spec(
-        0.03, lo=0.0, hi=1.0,
-        doc="... at every FSM tick for this long before the giver releases (a pull lasts; "
-            "a noisy or ringing estimate crosses the threshold for a tick); 0 = first tick")
+    noise_check_s: float = noise_check_spec("the person waits for the object to be still "
+                                            "for 0.5 s, then reaches for 1 s")
+    noise_limit_N: float = noise_limit_spec()
+    release_confirm_s: float = release_confirm_spec()
     transport_speed_mps: float = spec(0.25, lo=0.01, hi=1.5)
     hold_timeout_s: float = spec(15.0, lo=0.1, hi=600.0, doc="no pull within this: the "
                                                              "giver keeps holding")

@@ -92,18 +92,37 @@ class PerceptionCfg:
     )
 
 
+def release_confirm_spec():
+    """The giver's release confirmation (the robot-to-robot and robot-to-human kinds)."""
+    return spec(
+        0.03, lo=0.0, hi=1.0,
+        doc="... at every FSM tick for this long before the giver releases (a pull lasts; "
+            "a noisy or ringing estimate crosses the threshold for a tick); 0 = first tick")
+
+
+def noise_check_spec(partner_waits: str):
+    """The giver's check of its estimate's scatter; ``partner_waits``: why nobody touches."""
+    return spec(
+        0.3, lo=0.0, hi=5.0,
+        doc="giver: after the hold's re-estimation, measure the scatter of f_x this long "
+            f"before trusting it with a release ({partner_waits}); 0 = off")
+
+
+def noise_limit_spec():
+    """The scatter beyond which the giver's estimate is no pull sensor."""
+    return spec(
+        1.0, lo=0.01, hi=100.0,
+        doc="giver: f_x scattering more than this (std, N) is no pull sensor: it never "
+            "releases on force, it keeps the object (event hold.too_noisy)")
+
+
 @dataclass(frozen=True)
 class HandoverCfg:
     """Thresholds and limits of the physical exchange (defaults: the paper's)."""
 
-    noise_check_s: float = spec(
-        0.3, lo=0.0, hi=5.0,
-        doc="giver: after the hold's re-estimation, measure the scatter of f_x this long "
-            "before trusting it with a release (no partner touches yet); 0 = off")
-    noise_limit_N: float = spec(
-        1.0, lo=0.01, hi=100.0,
-        doc="giver: f_x scattering more than this (std, N) is no pull sensor: it never "
-            "releases on force, it keeps the shaft (event hold.too_noisy)")
+    noise_check_s: float = noise_check_spec("the receiver waits for a still marker, then "
+                                            "aligns")
+    noise_limit_N: float = noise_limit_spec()
     contact_threshold_N: float = spec(-1.0, lo=-100.0, hi=0.0, doc="receiver f_z below this")
     contact_confirm_s: float = spec(
         0.03, lo=0.0, hi=1.0,
@@ -111,10 +130,7 @@ class HandoverCfg:
             "contact (a touch lasts; torque-sensor noise crosses the threshold for a tick); "
             "0 = first tick")
     release_threshold_N: float = spec(-3.0, lo=-100.0, hi=0.0, doc="giver f_x below this")
-    release_confirm_s: float = spec(
-        0.03, lo=0.0, hi=1.0,
-        doc="... at every FSM tick for this long before the giver releases (a pull lasts; "
-            "a noisy or ringing estimate crosses the threshold for a tick); 0 = first tick")
+    release_confirm_s: float = release_confirm_spec()
     approach_standoff_m: float = spec(
         0.21, lo=0.05, hi=1.0, doc="receiver TCP start, from the giver TCP along the shaft axis"
     )
