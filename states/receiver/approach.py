@@ -4,8 +4,8 @@ First it stands still for ``handover.rebias_s`` while its observer's bias is re-
 the aligned pose (the model error there is not a contact), then it moves. The contact is the
 estimate beyond the threshold at every FSM tick over ``handover.contact_confirm_s``: a noisy
 torque sensor crosses -1 N for single ticks (at 0.8 Nm of torque noise 2 of 5 CSI receivers,
-at 1.6 Nm 3 of 3, "touched" within 0.3 s of starting, closed on nothing and ended
-``receiver_missed``), a touch lasts.
+at 1.6 Nm 5 of 5, "touched" early, most within 0.3 s of starting, closed on nothing and
+ended ``receiver_missed``), a touch lasts.
 """
 
 from __future__ import annotations
