@@ -194,6 +194,29 @@ class WaitGripper(State):
         return "settled"
 
 
+class Sustained:
+    """Whether a condition has held at every FSM tick for ``window_s`` [s] of simulation
+    time: a threshold crossed and kept, not a single tick of a noisy or ringing estimate
+    (the giver's release, the receiver's contact). ``since``: when the current run began
+    (None while the condition does not hold)."""
+
+    def __init__(self, window_s: float) -> None:
+        self.window_s = float(window_s)
+        self.since: float | None = None
+
+    def reset(self) -> None:
+        self.since = None
+
+    def update(self, holds: bool, t_s: float) -> bool:
+        """Feed this tick's condition; True once it has held for the whole window."""
+        if not holds:
+            self.since = None
+            return False
+        if self.since is None:
+            self.since = t_s
+        return t_s - self.since >= self.window_s - 1e-9
+
+
 def start_rebias(ctx: Any) -> bool:
     """Re-estimate the observer's bias over ``handover.rebias_s`` from now, while the robot
     stands still with no partner touching (the model's error at this pose and load is not an

@@ -30,7 +30,7 @@ import numpy as np
 from fsm_handover.controllers import MotionGoal
 from fsm_handover.machine import State
 from fsm_handover.states.giver.transport import LOST_WIDTH_M
-from fsm_handover.states.motion import current_pose, start_rebias
+from fsm_handover.states.motion import Sustained, current_pose, start_rebias
 
 
 class Hold(State):
@@ -43,15 +43,14 @@ class Hold(State):
                  noise_check_s: float = 0.0, noise_limit_N: float = float("inf"),
                  timeout_s: float | None = None) -> None:
         super().__init__(name, timeout_s=timeout_s)
-        self.confirm_s = confirm_s
+        self._pull = Sustained(confirm_s)
         self.noise_check_s, self.noise_limit_N = float(noise_check_s), float(noise_limit_N)
-        self._below_since: float | None = None
         self._check: list[float] = []
         self._check_t0: float | None = None
         self._trusted: bool | None = None
 
     def on_enter(self, ctx: Any) -> None:
-        self._below_since = None
+        self._pull.reset()
         self._check, self._check_t0 = [], None
         self._trusted = None if self.noise_check_s > 0 else True
         T = ctx.control.goal.T_base_goal if ctx.control.goal is not None else current_pose(ctx)
@@ -79,14 +78,9 @@ class Hold(State):
                                                f"{self.noise_check_s:.2f} s")
                     return "too_noisy"
             return None
-        if f_x >= ctx.cfg.handover.release_threshold_N:
-            self._below_since = None
-            return None
-        if self._below_since is None:
-            self._below_since = ctx.t_s
-        if ctx.t_s - self._below_since >= self.confirm_s - 1e-9:
+        if self._pull.update(f_x < ctx.cfg.handover.release_threshold_N, ctx.t_s):
             ctx.blackboard["release_force_N"] = f_x
-            ctx.blackboard["release_confirmed_s"] = ctx.t_s - self._below_since
+            ctx.blackboard["release_confirmed_s"] = ctx.t_s - self._pull.since
             return "pulled"
         return None
 

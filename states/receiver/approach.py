@@ -14,7 +14,7 @@ from typing import Any
 
 from fsm_handover.controllers import MotionGoal
 from fsm_handover.machine import State
-from fsm_handover.states.motion import current_pose, start_rebias
+from fsm_handover.states.motion import Sustained, current_pose, start_rebias
 
 S_R = (1.0,) * 6
 
@@ -28,12 +28,11 @@ class ApproachUntilContact(State):
     def __init__(self, name: str = "approach", *, confirm_s: float = 0.0,
                  timeout_s: float | None = None) -> None:
         super().__init__(name, timeout_s=timeout_s)
-        self.confirm_s = confirm_s
-        self._below_since: float | None = None
+        self._touch = Sustained(confirm_s)
 
     def on_enter(self, ctx: Any) -> None:
         self._moving = False
-        self._below_since = None
+        self._touch.reset()
         if start_rebias(ctx):  # stand still while the bias is re-estimated, then move
             ctx.control.set_goal(MotionGoal(current_pose(ctx), label="rebias"))
         else:
@@ -52,15 +51,10 @@ class ApproachUntilContact(State):
                 return None
             self._move(ctx)
         f_z = float(ctx.control.wrench_ee[2])
-        if f_z >= ctx.cfg.handover.contact_threshold_N:
-            self._below_since = None
-        else:
-            if self._below_since is None:
-                self._below_since = ctx.t_s
-            if ctx.t_s - self._below_since >= self.confirm_s - 1e-9:
-                ctx.blackboard["contact_force_N"] = f_z
-                ctx.blackboard["contact_t_s"] = self._below_since  # when the touch began
-                return "contact"
+        if self._touch.update(f_z < ctx.cfg.handover.contact_threshold_N, ctx.t_s):
+            ctx.blackboard["contact_force_N"] = f_z
+            ctx.blackboard["contact_t_s"] = self._touch.since  # when the touch began
+            return "contact"
         if ctx.control.trajectory_done:
             return "no_contact"
         return None

@@ -708,3 +708,18 @@ def test_pull_away_concludes_holding_through_sensor_noise_but_not_while_stretchi
         enter(machine, ctx, "pull_away", rec)
         r = _pull_steps(ctx, machine, rec, f_of_k)
         assert (None if r is None else r.outcome) == want, name
+
+
+def test_sustained_needs_the_condition_at_every_tick_of_its_window():
+    """`Sustained` (the giver's release and the receiver's contact confirmation): True at the
+    first tick that ends an unbroken run spanning its window; a tick without the condition
+    starts the run again; a window of 0 is the first tick."""
+    from fsm_handover.states.motion import Sustained
+
+    s = Sustained(0.03)
+    assert [s.update(c, 0.01 * k) for k, c in enumerate([1, 1, 0, 1, 1, 1, 1])] == [
+        False, False, False, False, False, False, True]
+    assert s.since == pytest.approx(0.03)
+    s.reset()
+    assert s.since is None
+    assert Sustained(0.0).update(True, 5.0)
