@@ -14,7 +14,10 @@ class Grasp(H2RState):
     again), ``miss`` (settled without it after that), ``wrong_contact`` (an arm link touches,
     nothing gripped yet: the machine opens the hand and backs away), ``wrong_contact_gripping``
     (an arm link touches while the hand already grips: the machine keeps the grip, since
-    opening would drop an object the person may have let go of), ``timeout``.
+    opening would drop an object the person may have let go of), ``timeout`` (``timeout_s``
+    after entry with nothing touching the hand: the machine opens it and backs away) and
+    ``timeout_touching`` (the same with the palm or a finger on the object: the machine keeps
+    the hand as it is, for the same reason as ``wrong_contact_gripping``).
 
     The arm is compliant while the fingers close (the soft joint gains of TakeLoad, switched
     bumplessly): fingers that close on an object off the hand's centre then move the hand to
@@ -22,12 +25,18 @@ class Grasp(H2RState):
     that pull reached the person's 12 N release threshold before the grip held, and the
     bottle fell: lab seed 996269399 at 90 deg)."""
 
-    outcomes = ("grasped", "retry", "miss", "wrong_contact", "wrong_contact_gripping")
-    failures = ("miss", "wrong_contact", "wrong_contact_gripping")
+    outcomes = ("grasped", "retry", "miss", "wrong_contact", "wrong_contact_gripping",
+                "timeout", "timeout_touching")
+    failures = ("miss", "wrong_contact", "wrong_contact_gripping", "timeout_touching")
 
     def __init__(self, name: str = "grasp", *, min_fingers: int = 2, min_close_s: float = 0.25,
                  grip_hold_s: float = 0.2, retries: int = 1, timeout_s: float = 2.0) -> None:
-        super().__init__(name, timeout_s=timeout_s)
+        # the state keeps its own deadline (not the machine's timeout, which would end it
+        # ``timeout`` whatever the hand touches)
+        super().__init__(name)
+        if not timeout_s > 0:
+            raise ValueError(f"grasp timeout_s must be > 0, got {timeout_s!r}")
+        self.deadline_s = float(timeout_s)
         self.retries = int(retries)
         self.grip_hold_s = float(grip_hold_s)
         self._grip_since: float | None = None
@@ -47,6 +56,8 @@ class Grasp(H2RState):
         if tac.arm:
             ctx.blackboard["wrong_links"] = tac.links
             return "wrong_contact_gripping" if gripping else "wrong_contact"
+        if ctx.t_s - self.t_entered_s >= self.deadline_s:
+            return "timeout_touching" if (tac.palm or tac.fingers > 0) else "timeout"
         if not gripping:
             self._grip_since = None
         elif self._grip_since is None:

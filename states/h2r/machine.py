@@ -40,6 +40,7 @@ TRANSITIONS: dict[tuple[str, str], str] = {
     ("grasp", "wrong_contact"): "safe_retreat",
     ("grasp", "wrong_contact_gripping"): "safe_hold",
     ("grasp", "timeout"): "safe_retreat",
+    ("grasp", "timeout_touching"): "safe_hold",
     ("take_load", "released"): "retract",
     ("take_load", "dropped"): "safe_retreat",
     ("take_load", "timeout"): "safe_hold",

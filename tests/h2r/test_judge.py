@@ -38,6 +38,11 @@ BASE = dict(fault=False, touched=False, machine_outcome="failed", in_hand=False,
     ({"release_reason": None, "released": False, "failure": "track:lost_track"},
      "lost_track"),
     ({"release_reason": "load_taken", "failure": "take_load:timeout"}, "timeout_take_load"),
+    # a grasp that timed out with the hand on the object (kept closed, not opened): the
+    # same category as one that timed out on nothing
+    ({"release_reason": "pulled", "in_hand": True, "failure": "grasp:timeout_touching"},
+     "timeout_grasp"),
+    ({"failure": "grasp:timeout"}, "timeout_grasp"),
     ({"machine_outcome": "done", "release_reason": "load_taken"}, "miss"),
     ({"machine_outcome": None, "released": False}, "episode_timeout"),
 ])

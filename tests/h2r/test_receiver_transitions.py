@@ -196,6 +196,10 @@ def _closing(io, ctx, t):  # one finger touching, the hand never settles: no gri
     io.touch, io.hand = replace(GRIP, fingers=1), HandStatus(True, False, 1.0)
 
 
+def _closing_on_nothing(io, ctx, t):  # nothing touching, the hand never settles
+    io.touch, io.hand = NONE, HandStatus(True, False, 1.0)
+
+
 def _released(io, ctx, t):
     io.touch, io.load = HELD, 3.0
     io.status = ReachStatus("lift", 0.0, 0.0, 1.0, True, False)
@@ -252,7 +256,8 @@ CASES = {
     ("back_off", "timeout"): (_retreat_busy, 400),
     ("grasp", "wrong_contact"): (_arm_touch, 100),
     ("grasp", "wrong_contact_gripping"): (_arm_touch_gripping, 100),
-    ("grasp", "timeout"): (_closing, 300),
+    ("grasp", "timeout"): (_closing_on_nothing, 300),
+    ("grasp", "timeout_touching"): (_closing, 300),
     ("take_load", "released"): (_released, 100),
     ("take_load", "dropped"): (_dropped, 100),
     ("take_load", "timeout"): (_holding, 600),

@@ -77,6 +77,7 @@ def judge_outcome(*, fault: bool, touched: bool, machine_outcome: str | None, in
     if failure:
         state, reason = failure.split(":", 1)
         return {"dropped": "miss", "timeout": f"timeout_{state}",
+                "timeout_touching": f"timeout_{state}",
                 "wrong_contact_gripping": "wrong_contact"}.get(reason, reason)
     return "episode_timeout"
 
