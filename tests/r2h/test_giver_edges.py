@@ -20,6 +20,7 @@ import pytest
 
 from fsm_handover.scenarios import default_scenario
 from fsm_handover.scenarios.r2h.build import R2HKnowledge, giver_machine_for
+from fsm_handover.sim_backends.taking_human import TakerConfig
 
 HERE = Path(__file__).resolve().parent
 
@@ -94,3 +95,19 @@ def test_a_noisy_giver_takes_the_object_back_from_the_person():
     assert d[2] == pytest.approx(0.0)
     assert np.dot(d[:2], T0[:2, 3]) < 0  # towards the base
     assert "open" not in ctx.robot.gripper.commands
+
+
+def test_the_r2h_giver_rebiases_its_observer_on_entering_hold():
+    """As the robot-to-robot giver, the r2h giver re-estimates its observer's bias at the
+    exchange pose over handover.rebias_s before it measures the noise and arms the release
+    (0.2 s + 0.3 s, before the person, who waits for 0.5 s of stillness and reaches for 1 s,
+    can touch). Without it a 4 Nm torque-sensor bias read as f_x near -6 N at the hold, and the
+    giver released the shaft to nobody (seed 66394455, `premature_release`)."""
+    ctx = R2R_T.make_ctx("giver")
+    ctx.cfg = R2H
+    machine = giver_machine_for(R2H)
+    R2R_T.enter(machine, ctx, "hold", R2R_T.TraceRecorder())
+    assert R2H.handover.rebias_s > 0
+    assert ctx.control.observer.calibrations == [round(R2H.handover.rebias_s / 0.001)]
+    person = TakerConfig()  # its stillness wait and reach, before any touch
+    assert R2H.handover.rebias_s + R2H.handover.noise_check_s < person.still_s + person.reach_s

@@ -21,6 +21,7 @@ from fsm_handover.scenarios.shaft_r2r.schema import (
     ShaftBackendCfg,
     noise_check_spec,
     noise_limit_spec,
+    rebias_spec,
     release_confirm_spec,
 )
 from fsm_handover.sim_backends.taking_human import BEHAVIOURS
@@ -62,6 +63,8 @@ class R2HHandoverCfg:
     """The giver's exchange: thresholds (the robot-to-robot paper's), planning, judging."""
 
     release_threshold_N: float = spec(-3.0, lo=-100.0, hi=0.0, doc="giver f_x below this")
+    rebias_s: float = rebias_spec("the giver entering hold; the person waits for the object to "
+                                  "be still for 0.5 s, then reaches for 1 s")
     noise_check_s: float = noise_check_spec("the person waits for the object to be still "
                                             "for 0.5 s, then reaches for 1 s")
     noise_limit_N: float = noise_limit_spec()

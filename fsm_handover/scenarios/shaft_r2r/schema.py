@@ -108,6 +108,14 @@ def noise_check_spec(partner_waits: str):
             f"before trusting it with a release ({partner_waits}); 0 = off")
 
 
+def rebias_spec(when: str):
+    """The standstill re-estimation of the observer's bias; ``when``: whose and when."""
+    return spec(
+        0.2, lo=0.0, hi=5.0,
+        doc=f"standstill window re-estimating the observer's bias ({when}): the model error "
+            "at that pose and load is not a force; 0 = off")
+
+
 def noise_limit_spec():
     """The scatter beyond which the giver's estimate is no pull sensor."""
     return spec(
@@ -149,10 +157,7 @@ class HandoverCfg:
         "this much wider than they held the shaft, before the gripper is fully open: a "
         "partner drawing the shaft out through them brings no wider part to them first; "
         "none: once fully open and still")
-    rebias_s: float = spec(
-        0.2, lo=0.0, hi=5.0,
-        doc="standstill window re-estimating the observer's bias (giver entering hold, "
-            "receiver before its approach): the model error at that pose is not a force; 0 = off")
+    rebias_s: float = rebias_spec("giver entering hold, receiver before its approach")
 
 
 SHAFTS = ("CSE", "CSI", "random")
