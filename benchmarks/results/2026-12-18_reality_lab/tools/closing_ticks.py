@@ -4,11 +4,15 @@ force, and the grip point in the object's frame (simulator truth: an offline too
 Usage: python tools/closing_ticks.py SEED TILT OBJECT T0, e.g. 2220145842 30 bottle 3.7"""
 
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from fsm_handover.runner import run_episode
 from fsm_handover.scenarios import load_scenario
+
+# the project's examples, wherever this is run from
+EXAMPLES = str(Path(__file__).resolve().parents[4] / "examples")
 
 
 class View:
@@ -43,6 +47,6 @@ class View:
 seed = int(sys.argv[1])
 tilt = sys.argv[2]
 obj = sys.argv[3]
-sc = load_scenario("examples/human_to_robot.yaml", [f"object={obj}", f"tilt_deg={tilt}"])
+sc = load_scenario(EXAMPLES + "/human_to_robot.yaml", [f"object={obj}", f"tilt_deg={tilt}"])
 r = run_episode(sc, seed=seed, view=View())
 print(r.summary["outcome"])

@@ -4,11 +4,15 @@ for the profile's own). Offline tool: it reads the giver's controller status.
 Usage: python tools/hold_noise.py lab 0.4 1.6 3.2 6.4"""
 
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from fsm_handover.runner import run_episode
 from fsm_handover.scenarios import load_scenario
+
+# the project's examples, wherever this is run from
+EXAMPLES = str(Path(__file__).resolve().parents[4] / "examples")
 
 
 class View:
@@ -36,7 +40,7 @@ class View:
 
 for n in sys.argv[1:]:
     sets = ["episode_timeout_s=16"] + ([f"reality.torque_noise_Nm={n}"] if n != "lab" else [])
-    sc = load_scenario("examples/shaft_handover_csi.yaml", sets)
+    sc = load_scenario(EXAMPLES + "/shaft_handover_csi.yaml", sets)
     v = View()
     run_episode(sc, seed=3767400454, view=v)
     r = np.array(v.raw)

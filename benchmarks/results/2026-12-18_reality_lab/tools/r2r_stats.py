@@ -30,9 +30,7 @@ for a in ("giver", "receiver"):
         if r["observer_force_error_N"][a]["p95"] is not None
     ]
     if m:
-        print(
-            a, f"obs err median of medians {st.median(m):.2f}, median of p95 {st.median(p):.2f}"
-        )
+        print(a, f"obs err median of medians {st.median(m):.2f}, median of p95 {st.median(p):.2f}")
 hn = [r["giver_hold_noise_N"] for r in rs if r.get("giver_hold_noise_N") is not None]
 if hn:
     print(f"giver_hold_noise_N max {max(hn):.3f} median {st.median(hn):.3f}")
