@@ -128,7 +128,8 @@ def test_an_episode_that_ends_while_the_shaft_falls_is_a_drop():
 def test_a_receiver_that_closed_on_nothing_while_the_giver_holds_missed():
     """The receiver's machine ends ``grasp_failed`` (its hand closed without the shaft, lab
     CSE seed 3982638140), the giver still holds the shaft: ``receiver_missed``, not a bare
-    ``failed``; the same final with the shaft in the receiver's fingers stays ``failed``."""
+    ``failed``; the same final with the shaft in the receiver's fingers too is the giver's
+    ``giver_withheld`` (it ended ``receiver_absent`` and holds the shaft)."""
     truth = ScriptedTruth()
     mon = HandoverMonitor(truth, dt_s=0.001)
     holding(truth)
@@ -137,7 +138,27 @@ def test_a_receiver_that_closed_on_nothing_while_the_giver_holds_missed():
     assert judge(mon, finals, False) == "receiver_missed"
     holding(truth, ("giver", "receiver"))
     run(mon, truth, 5, t)
-    assert judge(mon, finals, False) == "failed"
+    assert judge(mon, finals, False) == "giver_withheld"
+
+
+@pytest.mark.parametrize("receiver_final", ["done", "giver_kept", "marker_never_stable"])
+def test_a_giver_that_kept_the_shaft_withheld_it(receiver_final):
+    """The giver's hold ended ``receiver_absent`` (its estimate too noisy to release on:
+    `harsh` CSI seed 2987300412 with damping 0.6 x, where the receiver's machine ended
+    ``done`` with both hands on the shaft) and in truth it still holds the shaft:
+    ``giver_withheld``, not a bare ``failed``, whatever the receiver's machine concluded (a
+    receiver failure judged from its own final comes first); a giver that let go in the end
+    is not one."""
+    truth = ScriptedTruth()
+    mon = HandoverMonitor(truth, dt_s=0.001)
+    holding(truth, ("giver", "receiver"))
+    t = run(mon, truth, 5, 0.0)
+    finals = {"giver": "receiver_absent", "receiver": receiver_final}
+    want = "marker_never_stable" if receiver_final == "marker_never_stable" else "giver_withheld"
+    assert judge(mon, finals, False) == want
+    holding(truth, ("receiver",))
+    run(mon, truth, 5, t)
+    assert judge(mon, finals, False) != "giver_withheld"
 
 
 @pytest.mark.parametrize(("pull_N", "tug"), [(50.0, True), (30.0, False)])

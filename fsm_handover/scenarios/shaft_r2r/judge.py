@@ -13,7 +13,10 @@ of it), ``receiver_missed`` (the receiver's machine ended ``grasp_failed``, its 
 closed without the shaft, and in truth the giver still holds the shaft alone),
 ``handover_unconfirmed``
 (in truth the receiver holds the shaft and the giver has let go, but the receiver's machine
-concluded that the giver kept it: ``giver_kept``), ``timeout``, ``fault`` (a state raised, or
+concluded that the giver kept it: ``giver_kept``), ``giver_withheld`` (the giver's machine
+ended ``receiver_absent``: no pull came within its hold's timeout, or its estimate scattered
+too much to release on, and it keeps the shaft; in truth it still holds it, whatever the
+receiver's machine believes), ``timeout``, ``fault`` (a state raised, or
 an arm's safety reflex stopped it: set by the episode loop); plus ``failed`` for any other
 failure final state of a machine.
 """
@@ -37,8 +40,8 @@ ARM_BODY_LINKS = ("panda_link0", "panda_link1", "panda_link2", "panda_link3", "p
 ENVIRONMENT = ("table", "box")
 OUTCOMES = ("success", "drop", "premature_release", "tug_of_war", "collision",
             "marker_never_stable", "no_contact", "detect_failed", "grasp_failed",
-            "retreat_failed", "receiver_missed", "handover_unconfirmed", "timeout", "fault",
-            "failed")
+            "retreat_failed", "receiver_missed", "handover_unconfirmed", "giver_withheld",
+            "timeout", "fault", "failed")
 
 
 def _add(acc: list[float], f: tuple[float, float, float], sign: float) -> None:
@@ -275,6 +278,8 @@ def judge(monitor: HandoverMonitor, finals: dict[str, str | None], timed_out: bo
               and m.t_giver_released_s is not None)
     if r == "giver_kept" and handed:
         return "handover_unconfirmed"
+    if g == "receiver_absent" and m.giver_holds:
+        return "giver_withheld"
     success = (
         g == "done" and r == "done" and m.receiver_holds and not m.giver_holds
         and not m.shaft_on_env and m.t_giver_released_s is not None
