@@ -192,6 +192,19 @@ def run_until(machine: StateMachine, ctx: AgentContext, rec: TraceRecorder, scri
     raise AssertionError(f"no transition after {max_ticks} ticks")
 
 
+def ticks_to_transition(machine: StateMachine, ctx: AgentContext, rec: TraceRecorder,
+                        max_ticks: int = 1000, dt: float = 0.01) -> int:
+    """Tick at 100 Hz until a transition; the number of ticks before the one that made it
+    (the clock is not advanced after that tick)."""
+    n0 = len(rec.transitions)
+    for k in range(max_ticks):
+        machine.tick(ctx)
+        if len(rec.transitions) > n0:
+            return k
+        ctx.t_s += dt
+    raise AssertionError(f"no transition after {max_ticks} ticks")
+
+
 def arrive(ctx: AgentContext, k: int) -> None:
     ctx.control.trajectory_done = True
     ctx.control.error = (0.0, 0.0)
@@ -490,11 +503,7 @@ def test_release_only_below_threshold():
     ctx.control.wrench_ee = np.array([-3.1, 0, 0, 0, 0, 0])
     confirm_ticks = round(SC.handover.release_confirm_s / 0.01)
     assert confirm_ticks >= 2
-    for _ in range(confirm_ticks):
-        machine.tick(ctx)
-        ctx.t_s += 0.01
-        assert not rec.transitions
-    machine.tick(ctx)
+    assert ticks_to_transition(machine, ctx, rec) == confirm_ticks
     assert rec.transitions[-1].outcome == "pulled"
     assert ctx.blackboard["release_force_N"] == pytest.approx(-3.1)
     assert ctx.blackboard["release_confirmed_s"] == pytest.approx(SC.handover.release_confirm_s)
@@ -667,11 +676,7 @@ def test_a_noisy_estimate_is_no_contact():
             continue
         ctx.control.wrench_ee = np.array([0, 0, -1.5, 0, 0, 0])
         t0 = ctx.t_s
-        for _ in range(confirm_ticks):
-            machine.tick(ctx)
-            ctx.t_s += 0.01
-            assert not rec.transitions
-        machine.tick(ctx)
+        assert ticks_to_transition(machine, ctx, rec) == confirm_ticks
         assert rec.transitions[-1].outcome == "contact"
         assert ctx.blackboard["contact_force_N"] == pytest.approx(-1.5)
         assert ctx.blackboard["contact_t_s"] == pytest.approx(t0)
