@@ -192,19 +192,6 @@ def run_until(machine: StateMachine, ctx: AgentContext, rec: TraceRecorder, scri
     raise AssertionError(f"no transition after {max_ticks} ticks")
 
 
-def ticks_to_transition(machine: StateMachine, ctx: AgentContext, rec: TraceRecorder,
-                        max_ticks: int = 1000, dt: float = 0.01) -> int:
-    """Tick at 100 Hz until a transition; the number of ticks before the one that made it
-    (the clock is not advanced after that tick)."""
-    n0 = len(rec.transitions)
-    for k in range(max_ticks):
-        machine.tick(ctx)
-        if len(rec.transitions) > n0:
-            return k
-        ctx.t_s += dt
-    raise AssertionError(f"no transition after {max_ticks} ticks")
-
-
 def arrive(ctx: AgentContext, k: int) -> None:
     ctx.control.trajectory_done = True
     ctx.control.error = (0.0, 0.0)
@@ -503,8 +490,10 @@ def test_release_only_below_threshold():
     ctx.control.wrench_ee = np.array([-3.1, 0, 0, 0, 0, 0])
     confirm_ticks = round(SC.handover.release_confirm_s / 0.01)
     assert confirm_ticks >= 2
-    assert ticks_to_transition(machine, ctx, rec) == confirm_ticks
-    assert rec.transitions[-1].outcome == "pulled"
+    t0 = ctx.t_s
+    r = run_until(machine, ctx, rec, lambda c, k: None)  # the clock stops at the transition
+    assert round((ctx.t_s - t0) / 0.01) == confirm_ticks
+    assert r.outcome == "pulled"
     assert ctx.blackboard["release_force_N"] == pytest.approx(-3.1)
     assert ctx.blackboard["release_confirmed_s"] == pytest.approx(SC.handover.release_confirm_s)
 
@@ -676,8 +665,9 @@ def test_a_noisy_estimate_is_no_contact():
             continue
         ctx.control.wrench_ee = np.array([0, 0, -1.5, 0, 0, 0])
         t0 = ctx.t_s
-        assert ticks_to_transition(machine, ctx, rec) == confirm_ticks
-        assert rec.transitions[-1].outcome == "contact"
+        r = run_until(machine, ctx, rec, lambda c, k: None)
+        assert round((ctx.t_s - t0) / 0.01) == confirm_ticks
+        assert r.outcome == "contact"
         assert ctx.blackboard["contact_force_N"] == pytest.approx(-1.5)
         assert ctx.blackboard["contact_t_s"] == pytest.approx(t0)
 
