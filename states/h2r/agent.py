@@ -159,6 +159,9 @@ class ReceiverIO(Protocol):
 
     def close_hand(self) -> None: ...
 
+    # squeeze the closed hand at the holding force
+    def squeeze_hand(self) -> None: ...
+
     def hand_status(self) -> HandStatus: ...
 
     def tactile(self) -> TactileReading: ...
@@ -229,6 +232,7 @@ class ReceiverAgent:
         tracker: ObjectTracker | None = None,
         observer_K_per_s: float = 60.0,
         hand_force_limit_Nm: float | None = None,
+        hand_hold_force_Nm: float | None = None,
         reach_tol_m: float = 0.004,
         reach_tol_rad: float = 0.05,
         friction_model: Callable[[np.ndarray], np.ndarray] | None = None,
@@ -268,6 +272,7 @@ class ReceiverAgent:
         self.camera = robot.cameras["side"]
         self.reach_tol_m, self.reach_tol_rad = float(reach_tol_m), float(reach_tol_rad)
         self._hand_force = hand_force_limit_Nm
+        self._hold_force = hand_hold_force_Nm
         # run-time state
         js = robot.read()
         self.q_ref = js.q_rad.copy()
@@ -486,6 +491,14 @@ class ReceiverAgent:
         self.robot.gripper.close(self._hand_force)
         self._closing = True
         self._hand_still_since = None
+
+    def squeeze_hand(self) -> None:
+        """Squeeze the closed hand at the holding force (the agent's ``hand_hold_force_Nm``;
+        None: the closing force stays): the fingers close gently, so that they pull little on
+        an object a person still holds, and then grip it firmly enough to carry it."""
+        if self._hold_force is not None:
+            self.robot.gripper.close(self._hold_force)
+            self._closing = True
 
     def hand_status(self) -> HandStatus:
         """Closing flag, settled (joints still for 0.1 s) and the largest joint speed."""

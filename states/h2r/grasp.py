@@ -11,13 +11,19 @@ class Grasp(H2RState):
     hand settled or such a grip kept for ``grip_hold_s``; ``t_grasped_s`` on the blackboard),
     ``retry`` (settled without it, the first ``retries`` times in an episode: the object was
     not where the reach went, e.g. a person who took it back; the machine backs off and tracks
-    again), ``miss`` (settled without it after that), ``wrong_contact`` (an arm link touches,
-    nothing gripped yet: the machine opens the hand and backs away), ``wrong_contact_gripping``
-    (an arm link touches while the hand already grips: the machine keeps the grip, since
-    opening would drop an object the person may have let go of), ``timeout`` (``timeout_s``
+    again), ``miss`` (settled without it after that), ``wrong_contact`` (an arm link touches
+    while neither the palm nor a finger does: the machine opens the hand and backs away),
+    ``wrong_contact_gripping`` (an arm link touches while the palm or a finger touches the
+    object too: the machine keeps the grip, since opening would drop an object the person may
+    have let go of; under the `lab` reality a bottle that the closing's pull had made the
+    person let go touched the wrist as it slid in a three-finger grip, and the opened hand
+    dropped it: seed 233227757 at 30 deg), ``timeout`` (``timeout_s``
     after entry with nothing touching the hand: the machine opens it and backs away) and
     ``timeout_touching`` (the same with the palm or a finger on the object: the machine keeps
     the hand as it is, for the same reason as ``wrong_contact_gripping``).
+
+    The fingers close at the hand's closing force; on ``grasped`` the hand squeezes at its
+    holding force (:meth:`~.agent.ReceiverAgent.squeeze_hand`).
 
     The arm is compliant while the fingers close (the soft joint gains of TakeLoad, switched
     bumplessly): fingers that close on an object off the hand's centre then move the hand to
@@ -55,7 +61,8 @@ class Grasp(H2RState):
         gripping = tac.fingers >= self.min_fingers and (tac.palm or tac.fingers >= 3)
         if tac.arm:
             ctx.blackboard["wrong_links"] = tac.links
-            return "wrong_contact_gripping" if gripping else "wrong_contact"
+            touching = tac.palm or tac.fingers > 0
+            return "wrong_contact_gripping" if touching else "wrong_contact"
         if ctx.t_s - self.t_entered_s >= self.deadline_s:
             return "timeout_touching" if (tac.palm or tac.fingers > 0) else "timeout"
         if not gripping:
@@ -69,6 +76,7 @@ class Grasp(H2RState):
             return None
         if gripping:
             ctx.blackboard["t_grasped_s"] = ctx.t_s
+            io.squeeze_hand()
             return "grasped"
         done = ctx.blackboard.get("grasp_retries", 0)
         if done < self.retries:

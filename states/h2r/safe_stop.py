@@ -66,7 +66,8 @@ class BackOff(SafeRetreat):
 
 
 class SafeHold(H2RState):
-    """Keep the grip and hold still for ``hold_s`` [s]; outcome ``done``."""
+    """Keep the grip, squeezed at the hand's holding force, and hold still (compliant) for
+    ``hold_s`` [s]; outcome ``done``."""
 
     outcomes = ("done",)
 
@@ -77,6 +78,7 @@ class SafeHold(H2RState):
     def on_enter(self, ctx: AgentContext) -> None:
         ctx.robot.set_compliant(True)
         ctx.robot.hold()
+        ctx.robot.squeeze_hand()
 
     def step(self, ctx: AgentContext) -> str | None:
         return "done" if ctx.t_s - self.t_entered_s >= self.hold_s else None

@@ -79,6 +79,9 @@ class ScriptedIO:
     def close_hand(self):
         self.calls.append("close")
 
+    def squeeze_hand(self):
+        self.calls.append("squeeze")
+
     def hand_status(self):
         return self.hand
 
@@ -447,11 +450,42 @@ def test_retract_stops_to_tell_joint_friction_from_a_tug():
 
 
 def test_grasp_closes_the_hand_with_a_compliant_arm():
-    """Grasp holds, switches the arm soft and closes the hand, in that order."""
+    """Grasp holds, switches the arm soft and closes the hand, in that order, and squeezes
+    at the holding force only once the grip holds."""
     rec, io, _ = run_state("grasp", _grasped, 100)
     assert rec.outcome == "grasped"
     i = io.calls.index("hold")
     assert io.calls[i:i + 3] == ["hold", "compliant_True", "close"]
+    # the squeeze comes after the close, then TakeLoad's lift
+    assert io.calls[i + 3:].count("squeeze") == 1
+    assert io.calls.index("squeeze") < io.calls.index("lift")
+
+
+@pytest.mark.parametrize(("touch", "outcome"), [
+    (replace(ARM, links=("wrist_3_link", "link_15.0"), fingers=1), "wrong_contact_gripping"),
+    (replace(ARM, links=("wrist_3_link", "palm_link"), palm=True), "wrong_contact_gripping"),
+    (ARM, "wrong_contact")])
+def test_grasp_keeps_a_hand_that_touches_the_object_when_the_arm_touches(touch, outcome):
+    """An arm link's touch during the close opens the hand only when neither the palm nor a
+    finger touches the object: a hand that touches it may hold an object the person has let
+    go of (it was sliding in a three-finger grip), and opening drops it."""
+    def setup(io, ctx, t):
+        io.touch = touch if t >= 0.1 else NONE
+        io.hand = HandStatus(True, False, 1.0)
+
+    rec, io, _ = run_state("grasp", setup, 100)
+    assert rec.outcome == outcome
+    after_close = io.calls[io.calls.index("close"):]
+    # SafeHold squeezes and keeps the hand shut; SafeRetreat opens it
+    assert ("open" in after_close) == (outcome == "wrong_contact")
+
+
+def test_safe_hold_squeezes_the_grip():
+    """SafeHold keeps the grip at the holding force, the arm compliant, and never opens."""
+    rec, io, _ = run_state("safe_hold", lambda io, ctx, t: None, 100)
+    assert rec.outcome == "done"
+    entered = io.calls[io.calls.index("compliant_True"):]  # the start opened the hand
+    assert entered == ["compliant_True", "hold", "squeeze"]
 
 
 @pytest.mark.parametrize(("load_N", "outcome"), [(4.6, "released"), (5.3, "timeout"),

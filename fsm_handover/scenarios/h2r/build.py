@@ -137,7 +137,7 @@ def build_receiver(sc: HumanToRobotScenario, cell: Any, seed: int) -> H2RAgent:
         gains=ArmGains(compliant_scale=c.compliant_scale),
         reach_qp_kwargs={"margin_m": c.margin_m, "q_window_rad": REACH_Q_WINDOW_RAD,
                          "obstacles": (mount_capsule(cell.cfg.base_xyz_m[2]),)},
-        hand_force_limit_Nm=c.hand_force_limit_Nm,
+        hand_force_limit_Nm=c.hand_force_limit_Nm, hand_hold_force_Nm=c.hand_hold_force_Nm,
         friction_model=nominal_friction("ur3") if c.friction_compensation else None,
     )
     ctx = AgentContext(t_s=cell.t_s, agent="receiver", cfg=agent_view(sc), robot=io)

@@ -103,7 +103,14 @@ class H2RControllersCfg:
     """Arm and hand control of the receiver."""
 
     ik_every: int = spec(4, lo=1, hi=50, doc="control ticks per reach-QP solve")
-    hand_force_limit_Nm: float = spec(0.4, lo=0.05, hi=5.0)
+    hand_force_limit_Nm: float = spec(
+        0.4, lo=0.05, hi=5.0, doc="each hand joint's force limit while the fingers close: a "
+                                  "firmer close pulls the object out of the person's hand")
+    hand_hold_force_Nm: float = spec(
+        0.7, lo=0.05, hi=5.0, doc="the hand's force limit once the grip holds (the squeeze "
+                                  "that carries the object; the Allegro hand's joints are "
+                                  "rated about 0.7 Nm): under 0.4 Nm a bottle held by three "
+                                  "fingers slid out when the person let go")
     hand_speed_radps: float = spec(
         6.0, lo=0.1, hi=20.0, doc="the hand's joint speed limit, closing and opening: a slower "
                                   "close pushes the object less before the grip holds")
