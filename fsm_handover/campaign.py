@@ -22,6 +22,8 @@ A campaign folder holds:
 - ``trials.jsonl``: one complete JSON line per trial, appended and flushed as each trial
   finishes, rewritten in index order when the campaign ends (so it is the same file for
   any executor and worker count, up to :data:`RUN_FIELDS`);
+- each trial's line and ``summary.json`` name the ``code`` that ran them (version, git commit
+  and whether the checkout had changes: :func:`code_version`);
 - ``summary.json``: the same core for every kind (``success_rate``, its Wilson 95 %
   interval, ``outcomes``, ``groups`` when swept, timings) plus the kind's figures;
 - ``report.html`` (:mod:`fsm_handover.report`).
@@ -34,9 +36,11 @@ failure and is not run again on resume.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import json
 import os
+import subprocess
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -55,7 +59,8 @@ PLAN_FILE, TRIALS_FILE = "campaign.json", "trials.jsonl"
 CRASHED = "crashed"
 # fields of a trial record or a campaign summary that depend on the machine and the
 # executor, not on the trial: everything else is identical for any executor and worker count
-RUN_FIELDS = ("wall_s", "rtf", "peak_rss_mb", "profile_s", "executor", "campaign_wall_s")
+RUN_FIELDS = ("wall_s", "rtf", "peak_rss_mb", "profile_s", "executor", "campaign_wall_s",
+              "code")
 
 
 def trial_seeds(seed: int, trials: int) -> list[int]:
@@ -81,9 +86,36 @@ class TrialJob:
     kind_module: str | None = None
 
 
+@functools.lru_cache(maxsize=1)
+def code_version() -> dict[str, Any]:
+    """The code that runs the trials: the package's ``version``, and where it runs from a git
+    checkout (an editable install) the ``commit`` and whether tracked files differ from it
+    (``dirty``); both ``None`` otherwise. A campaign resumed on other code mixes commits:
+    each trial records its own."""
+    from fsm_handover import __version__
+
+    root = Path(__file__).resolve().parent.parent
+    commit = dirty = None
+
+    def git(*args: str) -> str | None:
+        try:
+            r = subprocess.run(["git", "-C", str(root), *args], capture_output=True,
+                               text=True, timeout=10, check=False)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return r.stdout.strip() if r.returncode == 0 else None
+
+    top = git("rev-parse", "--show-toplevel")
+    if top is not None and Path(top).resolve() == root:  # not some enclosing repository
+        commit = git("rev-parse", "HEAD")
+        status = git("status", "--porcelain", "--untracked-files=no")
+        dirty = None if status is None else bool(status)
+    return {"version": __version__, "commit": commit, "dirty": dirty}
+
+
 def run_trial(job: TrialJob) -> dict[str, Any]:
-    """One episode of ``job`` (in a worker process); its summary with ``index`` and
-    ``params``."""
+    """One episode of ``job`` (in a worker process); its summary with ``index``, ``params``
+    and the ``code`` that ran it (:func:`code_version`)."""
     from fsm_handover.runner import run_episode
 
     if job.kind_module and job.kind_module != "__main__":
@@ -93,6 +125,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     s = run_episode(sc, seed=job.seed, out_dir=out, scenario_name=job.scenario).summary
     s["index"] = job.index
     s["params"] = dict(job.params)
+    s["code"] = code_version()
     return s
 
 
@@ -416,6 +449,7 @@ def run_campaign(
     _write_lines(trials_file, results)  # in index order: the same file for any executor
     summary = campaign_summary(plan, results)
     summary["executor"] = executor
+    summary["code"] = code_version()
     summary["campaign_wall_s"] = round(time.perf_counter() - t0, 3)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if report:

@@ -156,3 +156,25 @@ def test_a_trial_whose_worker_dies_is_recorded_as_crashed_and_the_campaign_goes_
         {**t, "scenario": None} for t in truth if t["index"] != 1]
     assert s["outcomes"]["crashed"] == 1
     assert s["trials"] == 4
+
+
+def test_each_trial_records_the_code_that_ran_it(tmp_path):
+    """A trial's record and the summary name the package version and, from this checkout,
+    its git commit; the field is a run field (not part of the trial's result)."""
+    from fsm_handover import __version__
+    from fsm_handover.campaign import code_version
+
+    path = scenario(tmp_path)
+    summary = run_campaign(path, trials=2, workers=1, progress=False, out_dir=tmp_path / "c",
+                           report=False)
+    code = code_version()
+    assert code["version"] == __version__
+    repo = subprocess.run(["git", "-C", str(TESTS.parent), "rev-parse", "HEAD"],
+                          capture_output=True, text=True, check=False)
+    if repo.returncode == 0:  # a checkout: the commit is HEAD's
+        assert code["commit"] == repo.stdout.strip()
+        assert isinstance(code["dirty"], bool)
+    trials = read_trials(tmp_path / "c" / "trials.jsonl")
+    assert [t["code"] for t in trials] == [code, code]
+    assert summary["code"] == code
+    assert "code" in RUN_FIELDS
