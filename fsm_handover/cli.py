@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -17,6 +18,7 @@ from fsm_handover.errors import ConfigError
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_INTERRUPTED = 130  # Ctrl-C (a campaign says how to resume)
+EXIT_TERMINATED = 143  # SIGTERM (128 + 15): a campaign stops as on Ctrl-C
 
 
 def _add_set(p: argparse.ArgumentParser) -> None:
@@ -109,6 +111,16 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         args.out = args.resume
     if scenario is None:
         raise ConfigError("a scenario file is required (or --resume DIR)", key="SCENARIO")
+    # SIGTERM (kill, a batch system's stop) takes Ctrl-C's path: the workers are stopped
+    # and the trials so far kept (by default the driver would die and leave its workers
+    # running)
+    terminated = []
+
+    def on_term(signum, frame):
+        terminated.append(signum)
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, on_term)
     try:
         s = run_campaign(scenario, trials=10 if opts["trials"] is None else opts["trials"],
                          overrides=opts["overrides"] or [], sweep=opts["sweep"],
@@ -117,7 +129,9 @@ def cmd_campaign(args: argparse.Namespace) -> int:
                          resume=bool(args.resume))
     except CampaignInterrupted as exc:
         print(f"\nfsm-handover campaign: {exc}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
+    finally:
+        signal.signal(signal.SIGTERM, old)
     print(format_table(s))
     d, w = s["duration_s"], s["wall_s"]
     extra = "".join(f", {k} {v}" for k, v in s.items()

@@ -97,6 +97,45 @@ def test_an_interrupted_campaign_resumes_with_every_trial_exactly_once(tmp_path)
                                    for o in sorted({t["outcome"] for t in got})}
 
 
+def session_processes(sid: int) -> list[int]:
+    """The live processes of session ``sid`` (Linux /proc), zombies left out."""
+    pids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[3]) == sid and fields[0] != "Z":  # state, ppid, pgrp, session
+            pids.append(int(stat.parent.name))
+    return pids
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="needs Linux /proc")
+def test_sigterm_stops_a_campaign_and_its_workers_and_the_resume_completes_it(tmp_path):
+    """SIGTERM to the campaign's process alone (as `kill PID` sends it) stops it as Ctrl-C
+    does: exit 143, the resume command printed, no worker left running, the trials so far
+    kept; --resume completes the campaign with every trial once."""
+    path = scenario(tmp_path, wall_delay_s=0.3)
+    out = tmp_path / "c"
+    trials = out / "trials.jsonl"
+    proc = start_cli(["campaign", str(path), "--trials", "6", "--workers", "2", "--seed", "4",
+                      "--out", str(out)])
+    wait_for_lines(trials, 2, proc)
+    os.kill(proc.pid, signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert f"resume with: fsm-handover campaign --resume {out}" in err
+    t0 = time.monotonic()
+    while session_processes(proc.pid) and time.monotonic() - t0 < 10:
+        time.sleep(0.1)
+    assert session_processes(proc.pid) == []  # the workers ended with the campaign
+    assert 2 <= len(read_trials(trials)) < 6
+    assert main(["campaign", "--resume", str(out), "--workers", "1"]) in (0, 1)
+    got = [json.loads(line) for line in trials.read_text().splitlines()]
+    assert [t["index"] for t in got] == list(range(6))
+    assert [strip(t) for t in got] == expected(path, 6, seed=4)
+
+
 def test_ctrl_c_of_a_ray_campaign_stops_it_and_the_resume_runs_each_trial_once(tmp_path):
     """Ctrl-C of a campaign on a local Ray instance (its tasks cancelled, Ray shut down, exit
     130, the resume command printed), then --resume with the process pool: 8 records,
