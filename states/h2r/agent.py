@@ -140,6 +140,9 @@ class ReceiverIO(Protocol):
 
     def lift(self, dz_m: float, speed_mps: float) -> None: ...
 
+    # let the hand be moved by what it touches, up to max_m
+    def yield_to_contact(self, tau_s: float, max_m: float) -> None: ...
+
     def move_linear(self, dp_base_m: np.ndarray, speed_mps: float) -> None: ...
 
     def zero_load(self) -> None: ...
@@ -285,6 +288,7 @@ class ReceiverAgent:
         self._qp_failed = False
         self._tick = 0
         self._lift: tuple[np.ndarray, np.ndarray, float, float] | None = None
+        self._yield: tuple[float, float, np.ndarray] | None = None
         self._joint: tuple[np.ndarray, np.ndarray, float, float] | None = None
         self._perceive = False
         self._latest: ObjectEstimate | None = None
@@ -427,6 +431,28 @@ class ReceiverAgent:
             self._dq_ref = np.zeros(6)
         self._mode = "hold"
 
+    def yield_to_contact(self, tau_s: float, max_m: float) -> None:
+        """Let what the hand touches move it: the reference follows the measured joints with
+        the time constant ``tau_s`` [s], and the arm's stated friction at the measured joint
+        velocity is fed forward (with a friction model), until the reference's grip point has
+        moved ``max_m`` [m] (then it holds there: a load the arm does not resist, or a gravity
+        model error, would otherwise carry it off).
+
+        Why: fingers that close on an object off the hand's centre pull the hand to it. A
+        held reference, or an arm whose joint friction resists the motion, makes that a pull
+        of the object towards the robot, and under the `lab` reality it reached the person's
+        12 N release threshold before the grip held: the person let go of a bottle that the
+        hand did not yet hold (8 drops in 8 such trials; with the reference following but no
+        friction fed forward, 6 of 8).
+        """
+        if not (tau_s > 0 and max_m >= 0):
+            raise ConfigError(f"yield_to_contact: tau_s must be > 0 and max_m >= 0, got "
+                              f"{tau_s!r}, {max_m!r}", key="grasp_yield_s")
+        self._yield = (min(1.0, self.dt_s / float(tau_s)), float(max_m),
+                       self.qp.grip_pose(self.q_ref)[:3, 3].copy())
+        self._dq_ref = np.zeros(6)
+        self._mode = "yield"
+
     def lift(self, dz_m: float, speed_mps: float) -> None:
         """Move the grip point straight up by ``dz_m`` [m] at ``speed_mps`` [m/s] (min-jerk)."""
         self.move_linear(np.array([0.0, 0.0, float(dz_m)]), speed_mps)
@@ -563,6 +589,15 @@ class ReceiverAgent:
                 except SolverError:
                     self._dq_ref = np.zeros(6)
             self.q_ref = self.q_ref + self._dq_ref * self.dt_s
+        elif mode == "yield" and self._yield is not None:
+            a, max_m, p0 = self._yield
+            step = a * (q - self.q_ref)
+            self._dq_ref = step / self.dt_s
+            self.q_ref = self.q_ref + step
+            if (self._tick % self.ik_every == 0
+                    and np.linalg.norm(self.qp.grip_pose(self.q_ref)[:3, 3] - p0) > max_m):
+                self._dq_ref = np.zeros(6)
+                self._mode = "hold"
         elif mode == "joint" and self._joint is not None:
             qa, qb, t0, t1 = self._joint
             s = _clamped_min_jerk((t - t0) / max(t1 - t0, 1e-9))
@@ -573,7 +608,10 @@ class ReceiverAgent:
             self._dq_ref = np.zeros(6)
         terms = self.model.terms(q, dq)
         cmd = self._imp.step(q, dq, self.q_ref, terms, self._dq_ref)
-        self.robot.command_torque(cmd.tau_Nm)
+        tau_cmd = cmd.tau_Nm
+        if self._mode == "yield" and self.friction_model is not None:
+            tau_cmd = tau_cmd + self.friction_model(dq)  # the arm moves freely
+        self.robot.command_torque(tau_cmd)
         tau = js.tau_Nm
         if self.friction_model is not None:
             # the commanded velocity while the reference moves (the encoders' is noisy

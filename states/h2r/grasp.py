@@ -26,17 +26,21 @@ class Grasp(H2RState):
     holding force (:meth:`~.agent.ReceiverAgent.squeeze_hand`).
 
     The arm is compliant while the fingers close (the soft joint gains of TakeLoad, switched
-    bumplessly): fingers that close on an object off the hand's centre then move the hand to
-    it, where a stiff arm drags the object out of the person's grip (under the `lab` reality
-    that pull reached the person's 12 N release threshold before the grip held, and the
-    bottle fell: lab seed 996269399 at 90 deg)."""
+    bumplessly), and with ``yield_s`` (a time constant [s]; ``None`` or 0: off) it yields to
+    the hand's contacts (:meth:`~.agent.ReceiverAgent.yield_to_contact`, up to
+    ``yield_max_m`` [m]): fingers that close on an object off the hand's centre then move the
+    hand to it, where a stiff arm drags the object out of the person's grip (under the `lab`
+    reality that pull reached the person's 12 N release threshold before the grip held, and
+    the bottle fell: lab seed 996269399 at 90 deg; the compliant arm alone still let the
+    pull reach it under camera errors, the arm's friction holding the hand back)."""
 
     outcomes = ("grasped", "retry", "miss", "wrong_contact", "wrong_contact_gripping",
                 "timeout", "timeout_touching")
     failures = ("miss", "wrong_contact", "wrong_contact_gripping", "timeout_touching")
 
     def __init__(self, name: str = "grasp", *, min_fingers: int = 2, min_close_s: float = 0.25,
-                 grip_hold_s: float = 0.2, retries: int = 1, timeout_s: float = 2.0) -> None:
+                 grip_hold_s: float = 0.2, retries: int = 1, timeout_s: float = 2.0,
+                 yield_s: float | None = 0.05, yield_max_m: float = 0.02) -> None:
         # the state keeps its own deadline (not the machine's timeout, which would end it
         # ``timeout`` whatever the hand touches)
         super().__init__(name)
@@ -48,11 +52,14 @@ class Grasp(H2RState):
         self._grip_since: float | None = None
         self.min_fingers = int(min_fingers)
         self.min_close_s = float(min_close_s)
+        self.yield_s, self.yield_max_m = yield_s, float(yield_max_m)
 
     def on_enter(self, ctx: AgentContext) -> None:
         self._grip_since = None
         ctx.robot.hold()
         ctx.robot.set_compliant(True)
+        if self.yield_s:
+            ctx.robot.yield_to_contact(self.yield_s, self.yield_max_m)
         ctx.robot.close_hand()
 
     def step(self, ctx: AgentContext) -> str | None:

@@ -335,3 +335,48 @@ def test_friction_is_taken_off_at_the_measured_velocity_where_the_reference_stan
         _, dq = tick()
         assert np.abs(dq).max() > 1e-3  # the arm has not stopped yet
         np.testing.assert_array_equal(seen[-1], dq)  # still reference: the measured one
+
+
+def _pushed_hand(yield_to_contact: bool) -> tuple[float, float, str]:
+    """A compliant receiver whose palm is pushed by 10 N along +x for 1 s: how far the
+    hand and the reference's grip point moved along x [m], and the arm's mode at the end."""
+    import pybullet as p
+
+    with H2RCell(H2RCellConfig(seed=4)) as cell:
+        robot = cell.robot("receiver")
+        agent = ReceiverAgent(robot, str(cell.assets.robot_urdf), ObjectColorDetector(),
+                              dt_s=cell.dt_s, q_home_rad=cell.cfg.q0_rad)
+        cid, body = robot._cid, robot.body_id
+        palm = next(j for j in range(p.getNumJoints(body, physicsClientId=cid))
+                    if p.getJointInfo(body, j, physicsClientId=cid)[12] == b"palm_link")
+        for _ in range(50):
+            agent.control_tick()
+            cell.step()
+        agent.set_compliant(True)
+        agent.hold()
+        if yield_to_contact:
+            agent.yield_to_contact(0.05, 0.02)
+        x0 = agent.grip_pose()[0, 3]
+        xr0 = agent.qp.grip_pose(agent.q_ref)[0, 3]
+        for _ in range(1000):
+            agent.control_tick()
+            pos = p.getLinkState(body, palm, physicsClientId=cid)[0]
+            p.applyExternalForce(body, palm, [10.0, 0.0, 0.0], pos, p.WORLD_FRAME,
+                                 physicsClientId=cid)
+            cell.step()
+        return (agent.grip_pose()[0, 3] - x0, agent.qp.grip_pose(agent.q_ref)[0, 3] - xr0,
+                agent.reach_status().mode)
+
+
+def test_yield_to_contact_lets_a_push_move_the_hand_up_to_its_bound():
+    """While the fingers close the arm yields to what the hand touches: under a steady push
+    the reference follows the hand until its grip point has moved ``max_m`` (2 cm), then
+    holds there; a held compliant reference lets the same push move the hand less (its
+    spring pushes back)."""
+    moved, ref_moved, mode = _pushed_hand(True)
+    held, held_ref, held_mode = _pushed_hand(False)
+    assert ref_moved == pytest.approx(0.02, abs=0.004)  # the bound, on the reference
+    assert mode == "hold"
+    assert held_mode == "hold"
+    assert held_ref == pytest.approx(0.0, abs=1e-6)
+    assert moved > held + 0.01
