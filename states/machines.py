@@ -23,7 +23,7 @@ from fsm_handover.states.receiver.wait_stable_marker import WaitStableMarker
 GIVER_FINALS = ("done", "detect_failed", "grasp_failed", "object_lost", "transport_failed",
                 "receiver_absent", "retreat_failed")
 RECEIVER_FINALS = ("done", "marker_never_stable", "align_failed", "no_contact",
-                   "grasp_failed", "object_lost", "giver_kept")
+                   "grasp_failed", "object_lost", "giver_kept", "grip_slipping")
 
 
 class Edge(NamedTuple):
@@ -162,6 +162,7 @@ def receiver_machine(sc: ShaftScenario) -> StateMachine:
         ("open_empty", "timeout"): "grasp_failed",
         ("pull_away", "holding"): "done",
         ("pull_away", "lost"): "object_lost",
+        ("pull_away", "slipping"): Branch("grip_slipping", action=stop_pulling),
         ("pull_away", "timeout"): Branch("giver_kept", action=stop_pulling),
     }
     return StateMachine(states, table, initial="wait_marker", final=RECEIVER_FINALS,

@@ -20,6 +20,15 @@ motion and settles at the shaft's weight. ``holding`` when, after a pull was fel
 the last ``settle_s`` differ by no more than ``steady_band_N`` while carrying something (both
 above ``carry_min_N``): half means, so that a torque sensor's noise does not hide a load
 that has stopped changing.
+
+``slipping`` when, before that, the gripper's width has fallen more than ``slip_m`` below
+its width at the pull's start (event ``pull.slipping``): fingers that close on the shaft's
+edge or its taper slide along it as the pull loads them, and a grip that slides while the
+giver still holds drops the shaft when the giver lets go (lab seed 3982638140 of the CSE
+example: 44.6 mm at the pull's start, 1.5 mm less 1 s later, the shaft fell 30 ms after the
+giver's release 2.5 s later). The machine then stops pulling and keeps the grip, so the
+giver, feeling no pull, keeps the shaft (its hold ends ``receiver_absent``). The CSI
+example's successful pull narrowed the grip by 0.12 mm.
 """
 
 from __future__ import annotations
@@ -48,12 +57,14 @@ between 0.90 and 0.96 and 3.0 N beyond 0.97 (0 at 0.99, under the 3 N dead zone)
 class PullAway(State):
     """Pull; ``holding`` once the giver has let go, ``lost`` if the fingers close on air."""
 
-    outcomes = ("holding", "lost")
+    outcomes = ("holding", "lost", "slipping")
 
     def __init__(self, name: str = "pull_away", *, settle_s: float = 0.4,
                  steady_band_N: float = 0.6, pull_felt_N: float = 1.0, carry_min_N: float = 0.5,
-                 timeout_s: float | None = None) -> None:
+                 slip_m: float = 0.0015, timeout_s: float | None = None) -> None:
         super().__init__(name, timeout_s=timeout_s)
+        self.slip_m = float(slip_m)
+        self._w0: float | None = None  # the grip's width at the pull's first tick
         self.settle_s, self.band, self.felt, self.carry_min = (settle_s, steady_band_N,
                                                               pull_felt_N, carry_min_N)
         self._pulled = False
@@ -85,11 +96,18 @@ class PullAway(State):
                                         v_max_mps=ctx.cfg.handover.pull_speed_mps))
         self._pulled = False
         self._window = []
+        self._w0 = None
         ctx.blackboard["peak_pull_N"] = 0.0
 
     def step(self, ctx: Any) -> str | None:
-        if ctx.robot.gripper.width_m < LOST_WIDTH_M:
+        w = float(ctx.robot.gripper.width_m)
+        if w < LOST_WIDTH_M:
             return "lost"
+        if self._w0 is None:
+            self._w0 = w
+        if self._w0 - w > self.slip_m:
+            ctx.note("pull.slipping", f"{self._w0 * 1e3:.1f} mm -> {w * 1e3:.1f} mm")
+            return "slipping"
         f_z = float(ctx.control.wrench_ee[2])
         ctx.blackboard["peak_pull_N"] = max(ctx.blackboard["peak_pull_N"], f_z)
         self._pulled = self._pulled or f_z > self.felt

@@ -268,6 +268,13 @@ def pull_then_release(ctx, k):
     ctx.control.status.observer.wrench_ee_raw[:] = [0, 0, f + 3.0, 0, 0, 0]
 
 
+def slipping(ctx, k):
+    """The pull loads a grip that slides along the shaft: the width narrows 0.1 mm a tick."""
+    ctx.robot.gripper.width_m = 0.046 - 1e-4 * k
+    ctx.control.trajectory_done = False
+    ctx.control.wrench_ee = np.array([0, 0, 5.0, 0, 0, 0])
+
+
 def pull_forever(ctx, k):
     ctx.robot.gripper.width_m = 0.046
     ctx.control.trajectory_done = False
@@ -391,6 +398,7 @@ RECEIVER_EDGES = {
     ("open_empty", "timeout", "grasp_failed"): Drive("open_empty", oscillating(0.02, 0.08)),
     ("pull_away", "holding", "done"): Drive("pull_away", pull_then_release),
     ("pull_away", "lost", "object_lost"): Drive("pull_away", width(0.0)),
+    ("pull_away", "slipping", "grip_slipping"): Drive("pull_away", slipping),
     ("pull_away", "timeout", "giver_kept"): Drive("pull_away", pull_forever),
 }
 
@@ -718,3 +726,30 @@ def test_sustained_needs_the_condition_at_every_tick_of_its_window():
     s.reset()
     assert s.since is None
     assert Sustained(0.0).update(True, 5.0)
+
+
+def test_pull_away_takes_a_narrowing_grip_for_a_slip_and_stops_pulling():
+    """The grip narrowing 1.5 mm below its width at the pull's start is a slip (the shaft
+    sliding in the fingers: the giver must not be made to let go); 1.4 mm (a grip settling)
+    is not. On a slip the machine stops pulling where it is and keeps the grip."""
+    for drop_m, want in ((0.0016, "slipping"), (0.0014, None)):
+        machine = receiver_machine(SC)
+        ctx = make_ctx("receiver")
+        rec = TraceRecorder()
+        ctx.robot.gripper.width_m = 0.046
+        enter(machine, ctx, "pull_away", rec)
+        out = None
+        for k in range(60):
+            ctx.t_s += 0.01
+            ctx.robot.gripper.width_m = 0.046 - min(drop_m, 1e-4 * k)
+            ctx.control.trajectory_done = False
+            ctx.control.wrench_ee = np.array([0, 0, 5.0, 0, 0, 0])
+            machine.tick(ctx)
+            left = [r for r in rec.transitions if r.source == "pull_away"]
+            if left:
+                out = left[0]
+                break
+        assert (None if out is None else out.outcome) == want, drop_m
+        if want:
+            assert out.target == "grip_slipping"
+            assert ctx.control.goal.label == "stop_pulling"
