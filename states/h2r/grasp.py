@@ -26,8 +26,8 @@ class Grasp(H2RState):
     holding force (:meth:`~.agent.ReceiverAgent.squeeze_hand`).
 
     The arm is compliant while the fingers close (the soft joint gains of TakeLoad, switched
-    bumplessly), and with ``yield_s`` (a time constant [s]; ``None`` or 0: off) it yields to
-    the hand's contacts (:meth:`~.agent.ReceiverAgent.yield_to_contact`, up to
+    bumplessly), and with ``yield_s`` (a time constant [s]; ``None`` or 0: off, the default)
+    it yields to the hand's contacts (:meth:`~.agent.ReceiverAgent.yield_to_contact`, up to
     ``yield_max_m`` [m]): fingers that close on an object off the hand's centre then move the
     hand to it, where a stiff arm drags the object out of the person's grip (under the `lab`
     reality that pull reached the person's 12 N release threshold before the grip held, and
@@ -40,7 +40,7 @@ class Grasp(H2RState):
 
     def __init__(self, name: str = "grasp", *, min_fingers: int = 2, min_close_s: float = 0.25,
                  grip_hold_s: float = 0.2, retries: int = 1, timeout_s: float = 2.0,
-                 yield_s: float | None = 0.05, yield_max_m: float = 0.02) -> None:
+                 yield_s: float | None = None, yield_max_m: float = 0.02) -> None:
         # the state keeps its own deadline (not the machine's timeout, which would end it
         # ``timeout`` whatever the hand touches)
         super().__init__(name)

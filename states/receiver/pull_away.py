@@ -25,10 +25,12 @@ that has stopped changing.
 its width at the pull's start (event ``pull.slipping``): fingers that close on the shaft's
 edge or its taper slide along it as the pull loads them, and a grip that slides while the
 giver still holds drops the shaft when the giver lets go (lab seed 3982638140 of the CSE
-example: 44.6 mm at the pull's start, 1.5 mm less 1 s later, the shaft fell 30 ms after the
-giver's release 2.5 s later). The machine then stops pulling and keeps the grip, so the
-giver, feeling no pull, keeps the shaft (its hold ends ``receiver_absent``). The CSI
-example's successful pull narrowed the grip by 0.12 mm.
+example: 44.6 mm at the pull's start, 3 mm less 2.1 s later, 10.5 mm less at the giver's
+release 0.4 s after that; the shaft fell 30 ms later). The machine then stops pulling and
+keeps the grip, so the giver, feeling no pull, keeps the shaft (its hold ends
+``receiver_absent``). Successful pulls narrowed the grip by 0.12 mm (the CSI example),
+0.15 mm (CSE seed 2605417566) and 2.3 mm (CSI seed 1146676384, ideal world, the box placed
+roughly: the grip settled on the cogwheel), hence 3 mm.
 """
 
 from __future__ import annotations
@@ -61,7 +63,7 @@ class PullAway(State):
 
     def __init__(self, name: str = "pull_away", *, settle_s: float = 0.4,
                  steady_band_N: float = 0.6, pull_felt_N: float = 1.0, carry_min_N: float = 0.5,
-                 slip_m: float = 0.0015, timeout_s: float | None = None) -> None:
+                 slip_m: float = 0.003, timeout_s: float | None = None) -> None:
         super().__init__(name, timeout_s=timeout_s)
         self.slip_m = float(slip_m)
         self._w0: float | None = None  # the grip's width at the pull's first tick

@@ -453,14 +453,16 @@ def test_retract_stops_to_tell_joint_friction_from_a_tug():
 
 
 def test_grasp_closes_the_hand_with_a_compliant_arm():
-    """Grasp holds, switches the arm soft, lets it yield to the hand's contacts and closes
-    the hand, in that order, and squeezes at the holding force only once the grip holds."""
+    """Grasp holds, switches the arm soft and closes the hand, in that order (the reference
+    holds: the yield is off by default), and squeezes at the holding force only once the
+    grip holds."""
     rec, io, _ = run_state("grasp", _grasped, 100)
     assert rec.outcome == "grasped"
     i = io.calls.index("hold")
-    assert io.calls[i:i + 4] == ["hold", "compliant_True", "yield", "close"]
+    assert io.calls[i:i + 3] == ["hold", "compliant_True", "close"]
+    assert "yield" not in io.calls
     # the squeeze comes after the close, then TakeLoad's lift
-    assert io.calls[i + 4:].count("squeeze") == 1
+    assert io.calls[i + 3:].count("squeeze") == 1
     assert io.calls.index("squeeze") < io.calls.index("lift")
 
 
@@ -565,14 +567,14 @@ def test_reach_that_stalls_at_the_goal_without_a_touch_seeks_before_it_closes():
     assert ctx.blackboard["reach_touch"] is False
 
 
-def test_grasp_without_yield_keeps_the_reference():
-    """``grasp_yield_s: 0`` (``yield_s=None``): the reference holds while the fingers close."""
-    m = build_receiver_machine({"grasp": {"yield_s": None}})
+def test_grasp_with_yield_lets_the_arm_follow_the_hand_before_it_closes():
+    """``states.grasp_yield_s: 0.05`` (``yield_s=0.05``): the arm yields to the hand's
+    contacts from before the fingers close."""
+    m = build_receiver_machine({"grasp": {"yield_s": 0.05}})
     io = ScriptedIO()
     ctx = AgentContext(agent="receiver", robot=io)
     m.start(ctx)
     m.states["detect"].on_exit(ctx, "x")
     m._enter(ctx, "grasp")
     i = io.calls.index("hold")
-    assert io.calls[i:i + 3] == ["hold", "compliant_True", "close"]
-    assert "yield" not in io.calls
+    assert io.calls[i:i + 4] == ["hold", "compliant_True", "yield", "close"]

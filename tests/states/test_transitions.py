@@ -729,10 +729,11 @@ def test_sustained_needs_the_condition_at_every_tick_of_its_window():
 
 
 def test_pull_away_takes_a_narrowing_grip_for_a_slip_and_stops_pulling():
-    """The grip narrowing 1.5 mm below its width at the pull's start is a slip (the shaft
-    sliding in the fingers: the giver must not be made to let go); 1.4 mm (a grip settling)
-    is not. On a slip the machine stops pulling where it is and keeps the grip."""
-    for drop_m, want in ((0.0016, "slipping"), (0.0014, None)):
+    """The grip narrowing 3 mm below its width at the pull's start is a slip (the shaft
+    sliding in the fingers: the giver must not be made to let go); 2.9 mm (a grip settling
+    onto the shaft: 2.3 mm in a successful CSI pull) is not. On a slip the machine stops
+    pulling where it is and keeps the grip."""
+    for drop_m, want in ((0.0031, "slipping"), (0.0029, None)):
         machine = receiver_machine(SC)
         ctx = make_ctx("receiver")
         rec = TraceRecorder()

@@ -154,10 +154,13 @@ class H2RStatesCfg:
         "this far from the planned grasp point (3 frames in a row); none: not watched (the "
         "colour tracker's estimate of an object the arm hides jumps by up to 17 cm)")
     grasp_yield_s: float = spec(
-        0.05, lo=0.0, hi=1.0, doc="while the fingers close the arm's reference follows the "
+        0.0, lo=0.0, hi=1.0, doc="while the fingers close the arm's reference follows the "
         "hand (this time constant [s], the arm's stated friction fed forward, at most 2 cm), "
         "so that closing fingers move the hand to the object instead of pulling the object "
-        "out of the person's hand; 0: the reference holds")
+        "out of the person's hand; 0 (the default): the reference holds. 0.05 s cut the "
+        "drops under camera errors and a drifting person from 8 to 3 in 35 trials but failed "
+        "one ideal-world trial of the CI sweep (an arm link touched the bottle while the "
+        "hand closed)")
     lift_m: float = spec(0.04, lo=0.0, hi=0.2)
     load_fraction: float = spec(0.7, lo=0.05, hi=2.0)
     take_load_timeout_s: float = spec(5.0, lo=0.5, hi=60.0)
