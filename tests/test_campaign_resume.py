@@ -203,6 +203,7 @@ def test_each_trial_records_the_code_that_ran_it(tmp_path):
     from fsm_handover import __version__
     from fsm_handover.campaign import code_version
 
+    code_version.cache_clear()  # computed afresh: HEAD may have moved since an earlier test
     path = scenario(tmp_path)
     summary = run_campaign(path, trials=2, workers=1, progress=False, out_dir=tmp_path / "c",
                            report=False)
