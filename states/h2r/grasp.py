@@ -66,12 +66,12 @@ class Grasp(H2RState):
         io = ctx.robot
         tac = io.tactile()
         gripping = tac.fingers >= self.min_fingers and (tac.palm or tac.fingers >= 3)
+        touching = tac.palm or tac.fingers > 0
         if tac.arm:
             ctx.blackboard["wrong_links"] = tac.links
-            touching = tac.palm or tac.fingers > 0
             return "wrong_contact_gripping" if touching else "wrong_contact"
         if ctx.t_s - self.t_entered_s >= self.deadline_s:
-            return "timeout_touching" if (tac.palm or tac.fingers > 0) else "timeout"
+            return "timeout_touching" if touching else "timeout"
         if not gripping:
             self._grip_since = None
         elif self._grip_since is None:
