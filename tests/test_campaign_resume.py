@@ -64,6 +64,25 @@ def wait_for_lines(path: Path, n: int, proc: subprocess.Popen, timeout_s: float 
     pytest.fail(f"fewer than {n} trials after {timeout_s} s")
 
 
+def interrupt(proc: subprocess.Popen, sig: int, out: Path, *, group: bool, code: int,
+              timeout_s: float = 60) -> None:
+    """Send ``sig`` to the campaign (``group``: to its process group, as a terminal sends
+    Ctrl-C; else to its process alone, as `kill PID` does); it must exit ``code`` and print
+    the resume command."""
+    (os.killpg if group else os.kill)(proc.pid, sig)
+    _, err = proc.communicate(timeout=timeout_s)
+    assert proc.returncode == code, err
+    assert f"resume with: fsm-handover campaign --resume {out}" in err
+
+
+def assert_each_trial_once(out: Path, path: Path, n: int, seed: int) -> list[dict]:
+    """``out``'s trials are indices 0..n-1 once each, equal to the uninterrupted run."""
+    got = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
+    assert [t["index"] for t in got] == list(range(n))
+    assert [strip(t) for t in got] == expected(path, n, seed=seed)
+    return got
+
+
 def test_an_interrupted_campaign_resumes_with_every_trial_exactly_once(tmp_path):
     """Ctrl-C after 2 of 8 trials (exit 130, the resume command printed), --resume, SIGKILL
     of the campaign and its workers after 4 (a line cut short left behind), --resume again:
@@ -74,10 +93,7 @@ def test_an_interrupted_campaign_resumes_with_every_trial_exactly_once(tmp_path)
     proc = start_cli(["campaign", str(path), "--trials", "8", "--workers", "1", "--seed", "3",
                       "--out", str(out)])
     wait_for_lines(trials, 2, proc)
-    os.killpg(proc.pid, signal.SIGINT)  # as a terminal sends it: to the process group
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    assert f"resume with: fsm-handover campaign --resume {out}" in err
+    interrupt(proc, signal.SIGINT, out, group=True, code=130)
     n_stopped = len(read_trials(trials))
     assert 2 <= n_stopped < 8
     proc = start_cli(["campaign", "--resume", str(out), "--workers", "1"])
@@ -88,9 +104,7 @@ def test_an_interrupted_campaign_resumes_with_every_trial_exactly_once(tmp_path)
         fh.write('{"index": 7, "seed": 1, "outc')  # a line cut short by the kill
     assert n_stopped + 2 <= len(read_trials(trials)) < 8
     assert main(["campaign", "--resume", str(out), "--workers", "2"]) in (0, 1)
-    got = [json.loads(line) for line in trials.read_text().splitlines()]
-    assert [t["index"] for t in got] == list(range(8))
-    assert [strip(t) for t in got] == expected(path, 8, seed=3)
+    got = assert_each_trial_once(out, path, 8, seed=3)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["trials"] == 8
     assert summary["outcomes"] == {o: sum(t["outcome"] == o for t in got)
@@ -121,19 +135,14 @@ def test_sigterm_stops_a_campaign_and_its_workers_and_the_resume_completes_it(tm
     proc = start_cli(["campaign", str(path), "--trials", "6", "--workers", "2", "--seed", "4",
                       "--out", str(out)])
     wait_for_lines(trials, 2, proc)
-    os.kill(proc.pid, signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 143, err
-    assert f"resume with: fsm-handover campaign --resume {out}" in err
+    interrupt(proc, signal.SIGTERM, out, group=False, code=143)
     t0 = time.monotonic()
     while session_processes(proc.pid) and time.monotonic() - t0 < 10:
         time.sleep(0.1)
     assert session_processes(proc.pid) == []  # the workers ended with the campaign
     assert 2 <= len(read_trials(trials)) < 6
     assert main(["campaign", "--resume", str(out), "--workers", "1"]) in (0, 1)
-    got = [json.loads(line) for line in trials.read_text().splitlines()]
-    assert [t["index"] for t in got] == list(range(6))
-    assert [strip(t) for t in got] == expected(path, 6, seed=4)
+    assert_each_trial_once(out, path, 6, seed=4)
 
 
 def test_ctrl_c_of_a_ray_campaign_stops_it_and_the_resume_runs_each_trial_once(tmp_path):
@@ -147,16 +156,11 @@ def test_ctrl_c_of_a_ray_campaign_stops_it_and_the_resume_runs_each_trial_once(t
     proc = start_cli(["campaign", str(path), "--trials", "8", "--workers", "1", "--seed", "5",
                       "--executor", "ray", "--out", str(out)])
     wait_for_lines(trials, 2, proc, timeout_s=240)
-    os.killpg(proc.pid, signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
-    assert f"resume with: fsm-handover campaign --resume {out}" in err
+    interrupt(proc, signal.SIGINT, out, group=True, code=130, timeout_s=120)
     n_stopped = len(read_trials(trials))
     assert 2 <= n_stopped < 8
     assert main(["campaign", "--resume", str(out), "--workers", "2"]) in (0, 1)
-    got = [json.loads(line) for line in trials.read_text().splitlines()]
-    assert [t["index"] for t in got] == list(range(8))
-    assert [strip(t) for t in got] == expected(path, 8, seed=5)
+    assert_each_trial_once(out, path, 8, seed=5)
 
 
 def test_resume_refuses_a_different_plan_or_scenario(tmp_path, capsys):
