@@ -153,6 +153,10 @@ class H2RStatesCfg:
         None, lo=0.01, hi=1.0, doc="the reach watches the object and ends `moved` when it is "
         "this far from the planned grasp point (3 frames in a row); none: not watched (the "
         "colour tracker's estimate of an object the arm hides jumps by up to 17 cm)")
+    reach_seek_m: float = spec(
+        0.02, lo=0.0, hi=0.1, doc="a reach whose last leg arrives without a touch goes on "
+        "this much farther [m], slowly, until the palm or the grip pad touches (0: it does "
+        "not)")
     grasp_yield_s: float = spec(
         0.0, lo=0.0, hi=1.0, doc="while the fingers close the arm's reference follows the "
         "hand (this time constant [s], the arm's stated friction fed forward, at most 2 cm), "
