@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from fsm_handover.errors import ConfigError
+from fsm_handover.errors import ConfigError, SolverError
 
 from ._validate import positive
 from .axis_task import AxisAlignmentTask
@@ -340,9 +340,16 @@ class ReachQP:
 
     # ------------------------------------------------------------------ step
     def step(self, q: np.ndarray, goal: ReachGoal,
-             p_goal_m: np.ndarray | None = None) -> ReachOutput:
+             p_goal_m: np.ndarray | None = None, *, dq_prev: np.ndarray | None = None,
+             max_dv_radps: float | None = None) -> ReachOutput:
         """One QP from joint positions ``q`` [rad] (6,); ``p_goal_m`` overrides the goal point
         (an intermediate point: then the hand's avoidance spheres keep off the object too).
+
+        With ``dq_prev`` (the previous solution, (6,) [rad/s]) and ``max_dv_radps``, the
+        solution differs from it by at most that much per joint (an acceleration bound, as a
+        box in the QP, so the distance dampers still hold); where that box leaves the joint
+        limits' box or the dampers no solution, the QP is solved without it (its constraints
+        come first).
 
         Raises :class:`SolverError` (with the problem) when the solver fails.
         """
@@ -365,10 +372,18 @@ class ReachQP:
         lb, ub = self._limits.box(q)
         rows, clearance = self._damper_rows(goal, p_goal_m)
         ineq = self._damper.inequalities(rows)
-        if ineq is None:
-            dq = self._qp.solve(H, c, lb, ub)
-        else:
-            dq = self._qp.solve(H, c, lb, ub, G=ineq.G, h=ineq.h)
+        G, h = (None, None) if ineq is None else (ineq.G, ineq.h)
+        dq = None
+        if dq_prev is not None and max_dv_radps is not None:
+            lo = np.maximum(lb, dq_prev - max_dv_radps)
+            hi = np.minimum(ub, dq_prev + max_dv_radps)
+            if np.all(lo <= hi):
+                try:
+                    dq = self._qp.solve(H, c, lo, hi, G=G, h=h)
+                except SolverError:
+                    dq = None
+        if dq is None:
+            dq = self._qp.solve(H, c, lb, ub, G=G, h=h)
         approach_err = float(np.arccos(np.clip(R[:, 0] @ goal.n_base_approach, -1.0, 1.0)))
         return ReachOutput(
             dq_radps=dq,

@@ -189,6 +189,11 @@ class ArmGains:
     compliant_scale: float = 0.25
 
 
+# the reach reference's joint acceleration bound [rad/s^2]: 1.7 rad/s (the reach QP's
+# velocity limit, 0.8 x the UR3's rated 2.16 rad/s of its wrist-less joints) is reached in
+# about 0.1 s
+REACH_ACCEL_RADPS2 = 15.0
+
 # a joint whose reference moves slower than this [rad/s] counts as standing still
 STILL_REF_RADPS = 1e-3
 
@@ -218,6 +223,16 @@ class ReceiverAgent:
             a model, the friction of the commanded joint velocity (the reference, not the
             noisy measured one: at rest nothing is subtracted) is taken off the measured
             torques before the observer.
+        reach_accel_radps2: the most each joint's reference velocity changes per second
+            while it reaches [rad/s^2] (``inf``: the QP's velocity is taken as it comes). The
+            velocity QP's solution jumps where a leg ends and the next begins (or a
+            constraint comes in): the reference then reversed from -1.0 to +1.7 rad/s within
+            one solve, the joint impedance followed with a torque step, and the UR3's
+            velocity reflex stopped the arm (lab, banana at 0 deg, seed 2102420755). The
+            bound is a box in the reach QP (:meth:`ReachQP.step`), so the distance dampers
+            still hold (bounding the QP's output after it instead let an arm link touch the
+            bottle, ideal world, seed 673228719 at 0 deg); the preview's rollout bounds it
+            the same way, so it still predicts the reach.
     """
 
     def __init__(
@@ -239,7 +254,12 @@ class ReceiverAgent:
         reach_tol_m: float = 0.004,
         reach_tol_rad: float = 0.05,
         friction_model: Callable[[np.ndarray], np.ndarray] | None = None,
+        reach_accel_radps2: float = REACH_ACCEL_RADPS2,
     ) -> None:
+        if not reach_accel_radps2 > 0:
+            raise ConfigError(f"reach_accel_radps2 must be > 0, got {reach_accel_radps2!r}",
+                              key="reach_accel_radps2")
+        self.reach_accel_radps2 = float(reach_accel_radps2)
         self.robot = robot
         self.friction_model = friction_model
         self.clock = clock if clock is not None else _clock_of(robot)
@@ -392,6 +412,7 @@ class ReceiverAgent:
         qp, dt = self.qp, self.qp.dt_s
         e_max0 = qp.e_max
         q = self.q_ref.copy()
+        dq = self._dq_ref.copy() if self._mode == "reach" else np.zeros(6)
         t, err = 0.0, float("inf")
         try:
             for i, leg in enumerate(legs):
@@ -399,7 +420,8 @@ class ReceiverAgent:
                 best, best_t, t0 = float("inf"), t, t
                 while True:
                     try:
-                        out = qp.step(q, goal, leg.p_goal_m)
+                        out = qp.step(q, goal, leg.p_goal_m, dq_prev=dq,
+                                      max_dv_radps=self.reach_accel_radps2 * dt)
                     except SolverError:
                         return ReachPreview(False, i, err, t)
                     err = out.pos_err_m
@@ -411,7 +433,8 @@ class ReceiverAgent:
                         best, best_t = progress, t
                     elif t - best_t > stall_s or t - t0 > max_leg_s:
                         return ReachPreview(False, i, err, t)
-                    q = q + out.dq_radps * dt
+                    dq = out.dq_radps
+                    q = q + dq * dt
                     t += dt
         finally:
             qp.e_max = e_max0
@@ -569,7 +592,9 @@ class ReceiverAgent:
         if mode == "reach" and self._goal is not None:
             if self._tick % self.ik_every == 0 or self._last_out is None:
                 try:
-                    out = self.qp.step(self.q_ref, self._goal, self._p_goal)
+                    out = self.qp.step(self.q_ref, self._goal, self._p_goal,
+                                       dq_prev=self._dq_ref,
+                                       max_dv_radps=self.reach_accel_radps2 * self.qp.dt_s)
                 except SolverError:
                     self._qp_failed = True
                     self._dq_ref = np.zeros(6)

@@ -83,6 +83,8 @@ class Grasp(H2RState):
             return None
         if gripping:
             ctx.blackboard["t_grasped_s"] = ctx.t_s
+            ctx.note("grasp.grip", f"fingers {tac.fingers} palm {int(tac.palm)} "
+                                   f"pad {int(tac.grip)}")
             io.squeeze_hand()
             return "grasped"
         done = ctx.blackboard.get("grasp_retries", 0)

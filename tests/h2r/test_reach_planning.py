@@ -238,3 +238,24 @@ def test_arm_keeps_off_a_fixed_obstacle(agent):
         assert d >= min(qp.obj_margin_m, d_start) - 2e-3
     with pytest.raises(ConfigError):
         ReachQP(agent.model, obstacles=(((0.0, 0.0, 0.0), 0.1),))
+
+
+def test_the_acceleration_box_bounds_the_step_and_yields_to_the_joint_limits(agent):
+    """With the previous solution and a bound, each joint's velocity changes by at most the
+    bound per solve (the free QP's first step from rest is far larger); a previous velocity
+    outside the joint limits' box leaves the QP to those limits alone (no infeasible box)."""
+    q0 = agent.q_ref.copy()
+    goal = _goal_at(agent, q0 + np.array([0.3, 0.25, -0.3, 0.2, 0.25, 0.4]))
+    qp = ReachQP(agent.model, agent.qp.dt_s, q_posture=agent.q_home)
+    free = qp.step(q0, goal).dq_radps
+    dv = 0.05
+    assert np.abs(free).max() > 10 * dv
+    prev, q = np.zeros(6), q0.copy()
+    for _ in range(50):
+        dq = qp.step(q, goal, dq_prev=prev, max_dv_radps=dv).dq_radps
+        assert np.abs(dq - prev).max() <= dv + 1e-9
+        q, prev = q + dq * qp.dt_s, dq
+    assert np.abs(prev).max() > 10 * dv  # it did speed up, within the bound
+    fast = np.full(6, 100.0)  # beyond every joint's velocity limit
+    np.testing.assert_allclose(qp.step(q0, goal, dq_prev=fast, max_dv_radps=dv).dq_radps,
+                               free, atol=1e-9)

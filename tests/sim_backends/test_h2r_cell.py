@@ -380,3 +380,44 @@ def test_yield_to_contact_lets_a_push_move_the_hand_up_to_its_bound():
     assert held_mode == "hold"
     assert held_ref == pytest.approx(0.0, abs=1e-6)
     assert moved > held + 0.01
+
+
+def _reversed_reach(accel_radps2: float) -> tuple[float, float, str | None]:
+    """A reach 12 cm along +x, reversed after 0.25 s to a goal 12 cm along -x: the largest
+    change of the reference's joint velocity between two ticks [rad/s], the bound's change
+    over one QP solve [rad/s], and the arm's reflex (``None``: it did not trip)."""
+    from fsm_handover.states.h2r.agent import ReachGoal
+
+    with H2RCell(H2RCellConfig(seed=4)) as cell:
+        robot = cell.robot("receiver")
+        agent = ReceiverAgent(robot, str(cell.assets.robot_urdf), ObjectColorDetector(),
+                              dt_s=cell.dt_s, q_home_rad=cell.cfg.q0_rad,
+                              reach_accel_radps2=accel_radps2)
+        T0 = agent.qp.grip_pose(agent.q_ref)
+
+        def goal(dx: float) -> ReachGoal:
+            return ReachGoal(T0[:3, 3] + np.array([dx, 0.0, 0.0]), T0[:3, 1], T0[:3, 0],
+                             np.zeros((0, 3)))
+
+        jumps, prev = [], np.zeros(6)
+        for i in range(700):
+            if i == 0:
+                agent.reach(goal(0.12))
+            elif i == 250:
+                agent.reach(goal(-0.12))
+            agent.control_tick()
+            jumps.append(float(np.abs(agent._dq_ref - prev).max()))
+            prev = agent._dq_ref.copy()
+            cell.step()
+        return max(jumps), accel_radps2 * agent.qp.dt_s, robot.reflex
+
+
+def test_the_reach_reference_accelerates_within_its_bound():
+    """The reach's reference velocity changes by at most the acceleration bound over each
+    QP solve, through a reach's start and a goal that reverses mid-motion; without the
+    bound the velocity QP's solution steps by far more there."""
+    jump, bound, reflex = _reversed_reach(15.0)
+    assert jump <= bound + 1e-9
+    assert reflex is None
+    jump_free, bound_free, _ = _reversed_reach(1e6)
+    assert jump_free > 5 * bound  # the QP's own steps: what the bound takes out

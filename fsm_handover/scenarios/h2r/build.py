@@ -141,6 +141,7 @@ def build_receiver(sc: HumanToRobotScenario, cell: Any, seed: int) -> H2RAgent:
                          "obstacles": (mount_capsule(cell.cfg.base_xyz_m[2]),)},
         hand_force_limit_Nm=c.hand_force_limit_Nm, hand_hold_force_Nm=c.hand_hold_force_Nm,
         friction_model=nominal_friction("ur3") if c.friction_compensation else None,
+        reach_accel_radps2=c.reach_accel_radps2,
     )
     ctx = AgentContext(t_s=cell.t_s, agent="receiver", cfg=agent_view(sc), robot=io)
     return H2RAgent("receiver", ctx, build_receiver_machine_for(sc))

@@ -115,6 +115,9 @@ class H2RControllersCfg:
         6.0, lo=0.1, hi=20.0, doc="the hand's joint speed limit, closing and opening: a slower "
                                   "close pushes the object less before the grip holds")
     margin_m: float = spec(0.03, lo=0.0, hi=0.2, doc="kept from the human hand")
+    reach_accel_radps2: float = spec(
+        15.0, lo=0.1, hi=1e4, doc="the reach reference's joint acceleration bound [rad/s^2] "
+        "(the velocity QP's solution jumps where one leg ends and the next begins)")
     compliant_scale: float = spec(0.25, lo=0.01, hi=1.0)
     reach: Literal["qp", "policy"] = spec("qp", doc="the reach: model-based QP or a policy")
     policy_path: str = spec("", doc="reach: policy: a numpy .npz or stable-baselines3 .zip "
@@ -154,17 +157,17 @@ class H2RStatesCfg:
         "this far from the planned grasp point (3 frames in a row); none: not watched (the "
         "colour tracker's estimate of an object the arm hides jumps by up to 17 cm)")
     reach_seek_m: float = spec(
-        0.02, lo=0.0, hi=0.1, doc="a reach whose last leg arrives without a touch goes on "
+        0.04, lo=0.0, hi=0.1, doc="a reach whose last leg arrives without a touch goes on "
         "this much farther [m], slowly, until the palm or the grip pad touches (0: it does "
-        "not)")
+        "not); 0.04 (0.02 before): a hand-eye error of 25 mm put the bottle farther than the "
+        "goal, the fingers closed on it short of the palm and dragged it out of the "
+        "person's hand")
     grasp_yield_s: float = spec(
-        0.0, lo=0.0, hi=1.0, doc="while the fingers close the arm's reference follows the "
+        0.2, lo=0.0, hi=1.0, doc="while the fingers close the arm's reference follows the "
         "hand (this time constant [s], the arm's stated friction fed forward, at most 2 cm), "
         "so that closing fingers move the hand to the object instead of pulling the object "
-        "out of the person's hand; 0 (the default): the reference holds. 0.05 s cut the "
-        "drops under camera errors and a drifting person from 8 to 3 in 35 trials but failed "
-        "one ideal-world trial of the CI sweep (an arm link touched the bottle while the "
-        "hand closed)")
+        "out of the person's hand; 0: the reference holds. 0.05 s failed one ideal-world "
+        "trial of the CI sweep (an arm link touched the bottle while the hand closed)")
     lift_m: float = spec(0.04, lo=0.0, hi=0.2)
     load_fraction: float = spec(0.7, lo=0.05, hi=2.0)
     take_load_timeout_s: float = spec(5.0, lo=0.5, hi=60.0)
