@@ -381,7 +381,7 @@ class ReachQP:
                 try:
                     dq = self._qp.solve(H, c, lo, hi, G=G, h=h)
                 except SolverError:
-                    dq = None
+                    pass  # the QP's own constraints come first: solved without the bound
         if dq is None:
             dq = self._qp.solve(H, c, lb, ub, G=G, h=h)
         approach_err = float(np.arccos(np.clip(R[:, 0] @ goal.n_base_approach, -1.0, 1.0)))

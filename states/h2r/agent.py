@@ -412,7 +412,7 @@ class ReceiverAgent:
         qp, dt = self.qp, self.qp.dt_s
         e_max0 = qp.e_max
         q = self.q_ref.copy()
-        dq = self._dq_ref.copy() if self._mode == "reach" else np.zeros(6)
+        dq = self._dq_ref.copy()  # what the commanded reach's first solve is bounded from
         t, err = 0.0, float("inf")
         try:
             for i, leg in enumerate(legs):
