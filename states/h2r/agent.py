@@ -126,6 +126,10 @@ class ReceiverIO(Protocol):
     @property
     def class_mass_kg(self) -> float: ...
 
+    # how far the committed class's reach seeks past an untouched goal [m]
+    @property
+    def class_seek_m(self) -> float: ...
+
     def reach(self, goal: ReachGoal, p_goal_m: np.ndarray | None = None,
               speed_mps: float | None = None) -> None: ...
 
@@ -344,9 +348,22 @@ class ReceiverAgent:
     def class_mass_kg(self) -> float:
         """Expected mass [kg] of the class the reach was planned for (:meth:`commit_class`),
         else of the latest estimate's class (0 before a detection)."""
+        model = self._class_model()
+        return 0.0 if model is None else model.mass_kg
+
+    @property
+    def class_seek_m(self) -> float:
+        """The seek [m] of the class the reach was planned for
+        (:attr:`~fsm_handover.perception.object_tracker.ClassModel.seek_m`; 0 before a
+        detection)."""
+        model = self._class_model()
+        return 0.0 if model is None else model.seek_m
+
+    def _class_model(self):
+        """The committed class's model, else the latest estimate's (``None`` before one)."""
         name = self._class if self._class is not None else (
             None if self._latest is None else self._latest.class_name)
-        return 0.0 if name is None else self.tracker.classes[name].mass_kg
+        return None if name is None else self.tracker.classes[name]
 
     def commit_class(self, name: str | None) -> None:
         """Expect the load of class ``name`` from now on, whatever later frames say (a frame

@@ -56,8 +56,9 @@ class Reach(H2RState):
     ``pre_m``: pre-grasp distance [m]; ``approach_speed_mps``: speed of the last part [m/s];
     ``seek_m`` / ``seek_speed_mps``: how much farther [m], and how fast [m/s], the last leg
     goes on when it arrives (or stalls within ``preview_tol_m`` of the goal) without a touch
-    (0: it does not); it starts once the last leg is within ``seek_from_m`` [m] of the goal
-    untouched (rather than on its slow exponential tail); ``seek_stall_s``: the no-progress
+    (0: it does not; ``None``: the perceived class's own, ``ReceiverIO.class_seek_m``); it
+    starts once the last leg is within ``seek_from_m`` [m] of the goal untouched (rather than
+    on its slow exponential tail); ``seek_stall_s``: the no-progress
     window there and during the seek;
     ``press_m``: how far the goal lies inside the surface [m]; ``max_reach_m``,
     ``min_reach_m``: workspace test from the shoulder [m]; ``stall_s``: no-progress window;
@@ -83,7 +84,7 @@ class Reach(H2RState):
     def __init__(self, name: str = "reach", *, pre_m: float = 0.05, entry_back_m: float = 0.06,
                  approach_speed_mps: float = 0.15, press_m: float = 0.004,
                  min_reach_m: float = 0.12, max_reach_m: float = 0.62, stall_s: float = 1.5,
-                 seek_m: float = 0.02, seek_speed_mps: float = 0.1,
+                 seek_m: float | None = 0.02, seek_speed_mps: float = 0.1,
                  seek_stall_s: float = 0.3, seek_from_m: float = 0.008,
                  timeout_s: float = 8.0,
                  approach: str = "front",
@@ -111,7 +112,9 @@ class Reach(H2RState):
         self.finger_shift_m = float(finger_shift_m)
         self.min_reach_m, self.max_reach_m = min_reach_m, max_reach_m
         self.stall_s = stall_s
-        self.seek_m, self.seek_speed_mps = float(seek_m), float(seek_speed_mps)
+        self.seek_m = None if seek_m is None else float(seek_m)
+        self.seek_speed_mps = float(seek_speed_mps)
+        self._seek_m = 0.0 if seek_m is None else float(seek_m)  # this reach's (on_enter)
         self.seek_stall_s = float(seek_stall_s)
         self.seek_from_m = float(seek_from_m)
         self._seeking = False
@@ -135,6 +138,7 @@ class Reach(H2RState):
             return
         self._goal = self._choose(ctx, passes)
         ctx.robot.commit_class(est.class_name)
+        self._seek_m = ctx.robot.class_seek_m if self.seek_m is None else self.seek_m
         ctx.robot.zero_load()
         ctx.robot.reach(self._goal, self._entry_point(self._goal))
         ctx.blackboard["goal"] = self._goal
@@ -206,14 +210,14 @@ class Reach(H2RState):
         self._seeking = True
         self._best, self._best_t = float("inf"), ctx.t_s
         ctx.robot.reach(self._seek_goal(self._goal), speed_mps=self.seek_speed_mps)
-        ctx.note("reach.seek", f"{self.seek_m:.3f} m")
+        ctx.note("reach.seek", f"{self._seek_m:.3f} m")
         return None
 
     def _seek_goal(self, g):
         """The goal ``seek_m`` farther along the approach, under the hypothesis that the
         object lies that much farther than the camera put it: its capsule (kept off the arm)
         moves with it; the perceived human hand's points stay where they were seen."""
-        d = self.seek_m * np.asarray(g.n_base_approach)
+        d = self._seek_m * np.asarray(g.n_base_approach)
         seg = None if g.p_base_obj_seg_m is None else g.p_base_obj_seg_m + d
         return replace(g, p_base_grip_m=g.p_base_grip_m + d, p_base_obj_seg_m=seg)
 
@@ -246,12 +250,12 @@ class Reach(H2RState):
         aligned = st.axis_err_rad < ALIGN_AXIS_RAD and st.approach_err_rad < ALIGN_APPROACH_RAD
         near = st.pos_err_m < self.preview_tol_m and aligned
         # at the goal (or seeking past it at a known, slow speed) a short stall says enough
-        short = self._phase == "approach" and self.seek_m > 0 and (near or self._seeking)
+        short = self._phase == "approach" and self._seek_m > 0 and (near or self._seeking)
         stall_s = self.seek_stall_s if short else self.stall_s
         if err < self._best - PROGRESS_STEP_M:
             self._best, self._best_t = err, ctx.t_s
         elif ctx.t_s - self._best_t > stall_s:
-            if self._phase == "approach" and near and not self._seeking and self.seek_m > 0:
+            if self._phase == "approach" and near and not self._seeking and self._seek_m > 0:
                 return self._seek(ctx)  # stalled short of the goal with no touch: seek too
             if self._phase == "approach" and (self._seeking or near):
                 ctx.blackboard["reach_touch"] = False  # close enough: the fingers close it
@@ -270,7 +274,7 @@ class Reach(H2RState):
                 io.perception_on(False)  # the hand is in front of the object now
                 io.reach(self._goal, speed_mps=self.approach_speed_mps)
             return None
-        if (self.seek_m > 0 and not self._seeking and aligned
+        if (self._seek_m > 0 and not self._seeking and aligned
                 and (st.done or st.pos_err_m < self.seek_from_m)):
             return self._seek(ctx)
         if st.done:

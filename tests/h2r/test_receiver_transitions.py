@@ -30,6 +30,7 @@ class ScriptedIO:
         self.latest = None
         self.last_seen_s = None
         self.class_mass_kg = 0.3
+        self.class_seek_m = 0.04
         self.status = ReachStatus("reach", 0.1, 0.5, 1.0, False, False, 0.5)
         self.hand = HandStatus(False, False, 1.0)
         self.touch = NONE
@@ -104,11 +105,12 @@ class ScriptedIO:
 WATCHING = {"reach": {"moved_m": 0.12}}  # the reach's watch on (off by default)
 
 
-def run_state(name: str, setup, steps: int = 400, dt: float = 0.01):
-    """Enter ``name`` of a fresh machine, apply ``setup(io, ctx, t)`` each tick, return the
-    first transition leaving that state."""
-    m = build_receiver_machine(WATCHING)
-    io = ScriptedIO()
+def run_state(name: str, setup, steps: int = 400, dt: float = 0.01, params=None,
+              io=None):
+    """Enter ``name`` of a fresh machine (``params`` for the states, default ``WATCHING``),
+    apply ``setup(io, ctx, t)`` each tick, return the first transition leaving that state."""
+    m = build_receiver_machine(WATCHING if params is None else params)
+    io = ScriptedIO() if io is None else io
     ctx = AgentContext(agent="receiver", robot=io)
     records = []
     m.add_listener(records.append)
@@ -550,6 +552,28 @@ def test_reach_that_arrives_without_a_touch_seeks_the_surface_farther_on():
     assert p_goal is None
     assert speed == state.seek_speed_mps
     assert any(name == "reach.seek" for _, name, _ in ctx.events)
+
+
+@pytest.mark.parametrize("class_seek_m", [0.0, 0.05])
+def test_reach_without_its_own_seek_takes_the_perceived_class_s(class_seek_m):
+    """``seek_m=None`` (the scenario's default): the reach seeks as far as the class it
+    committed to says (``class_seek_m``: the banana's 0 leaves out the seek; its fingers
+    close where the last leg arrived)."""
+    def setup(io, ctx, t):
+        _goal_ctx(io, ctx, t)
+        io.status = ReachStatus("reach", 0.002, 0.01, 1.0, True, False, 0.01)
+
+    io = ScriptedIO()
+    io.class_seek_m = class_seek_m
+    params = {**WATCHING, "reach": {**WATCHING.get("reach", {}), "seek_m": None}}
+    rec, io, ctx = run_state("reach", setup, 100, params=params, io=io)
+    assert rec.outcome == "reached"
+    assert ctx.blackboard["reach_touch"] is False
+    assert io.calls.count("reach") == (4 if class_seek_m else 3)
+    goal = ctx.blackboard["goal"]
+    d = io.reach_goals[-1][0].p_base_grip_m - goal.p_base_grip_m
+    np.testing.assert_allclose(d, class_seek_m * goal.n_base_approach, atol=1e-12)
+    assert any(name == "reach.seek" for _, name, _ in ctx.events) == bool(class_seek_m)
 
 
 def test_reach_that_stalls_at_the_goal_without_a_touch_seeks_before_it_closes():

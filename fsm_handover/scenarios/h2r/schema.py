@@ -156,12 +156,13 @@ class H2RStatesCfg:
         None, lo=0.01, hi=1.0, doc="the reach watches the object and ends `moved` when it is "
         "this far from the planned grasp point (3 frames in a row); none: not watched (the "
         "colour tracker's estimate of an object the arm hides jumps by up to 17 cm)")
-    reach_seek_m: float = spec(
-        0.04, lo=0.0, hi=0.1, doc="a reach whose last leg arrives without a touch goes on "
+    reach_seek_m: float | None = spec(
+        None, lo=0.0, hi=0.1, doc="a reach whose last leg arrives without a touch goes on "
         "this much farther [m], slowly, until the palm or the grip pad touches (0: it does "
-        "not); 0.04 (0.02 before): a hand-eye error of 25 mm put the bottle farther than the "
-        "goal, the fingers closed on it short of the palm and dragged it out of the "
-        "person's hand")
+        "not); none: the perceived class's own (bottle 0.04, banana 0: the thin banana, pushed "
+        "on, meets the thumb's base with the palm). 0.04 for the bottle (0.02 before): a "
+        "hand-eye error of 25 mm put it farther than the goal, the fingers closed on it "
+        "short of the palm and dragged it out of the person's hand")
     grasp_yield_s: float = spec(
         0.2, lo=0.0, hi=1.0, doc="while the fingers close the arm's reference follows the "
         "hand (this time constant [s], the arm's stated friction fed forward, at most 2 cm), "
