@@ -30,7 +30,7 @@ from fsm_handover.controllers import JointImpedance, MomentumObserver, RobotMode
 from fsm_handover.controllers.reach_qp import ReachGoal, ReachOutput, ReachQP
 from fsm_handover.controllers.trajectory import min_jerk
 from fsm_handover.errors import ConfigError, SolverError
-from fsm_handover.perception.object_tracker import ObjectEstimate, ObjectTracker
+from fsm_handover.perception.object_tracker import ClassModel, ObjectEstimate, ObjectTracker
 from fsm_handover.sim_backends.allegro_hand import HAND_CLOSED_RAD
 from fsm_handover.sim_backends.h2r_assets import FINGER_JOINTS, HAND_OPEN_RAD
 from fsm_handover.sim_backends.tactile import TactileReading
@@ -126,9 +126,8 @@ class ReceiverIO(Protocol):
     @property
     def class_mass_kg(self) -> float: ...
 
-    # how far the committed class's reach seeks past an untouched goal [m]
-    @property
-    def class_seek_m(self) -> float: ...
+    # what the receiver knows of class name (how to grasp it)
+    def class_model(self, name: str) -> ClassModel: ...
 
     def reach(self, goal: ReachGoal, p_goal_m: np.ndarray | None = None,
               speed_mps: float | None = None) -> None: ...
@@ -348,22 +347,14 @@ class ReceiverAgent:
     def class_mass_kg(self) -> float:
         """Expected mass [kg] of the class the reach was planned for (:meth:`commit_class`),
         else of the latest estimate's class (0 before a detection)."""
-        model = self._class_model()
-        return 0.0 if model is None else model.mass_kg
-
-    @property
-    def class_seek_m(self) -> float:
-        """The seek [m] of the class the reach was planned for
-        (:attr:`~fsm_handover.perception.object_tracker.ClassModel.seek_m`; 0 before a
-        detection)."""
-        model = self._class_model()
-        return 0.0 if model is None else model.seek_m
-
-    def _class_model(self):
-        """The committed class's model, else the latest estimate's (``None`` before one)."""
         name = self._class if self._class is not None else (
             None if self._latest is None else self._latest.class_name)
-        return None if name is None else self.tracker.classes[name]
+        return 0.0 if name is None else self.tracker.classes[name].mass_kg
+
+    def class_model(self, name: str) -> ClassModel:
+        """What the receiver knows of class ``name``: radius, mass, grasp point, the reach's
+        shift and seek (:class:`~fsm_handover.perception.object_tracker.ClassModel`)."""
+        return self.tracker.classes[name]
 
     def commit_class(self, name: str | None) -> None:
         """Expect the load of class ``name`` from now on, whatever later frames say (a frame

@@ -56,7 +56,7 @@ class Reach(H2RState):
     ``pre_m``: pre-grasp distance [m]; ``approach_speed_mps``: speed of the last part [m/s];
     ``seek_m`` / ``seek_speed_mps``: how much farther [m], and how fast [m/s], the last leg
     goes on when it arrives (or stalls within ``preview_tol_m`` of the goal) without a touch
-    (0: it does not; ``None``: the perceived class's own, ``ReceiverIO.class_seek_m``); it
+    (0: it does not; ``None``: the perceived class's own, ``ClassModel.seek_m``); it
     starts once the last leg is within ``seek_from_m`` [m] of the goal untouched (rather than
     on its slow exponential tail); ``seek_stall_s``: the no-progress
     window there and during the seek;
@@ -66,7 +66,8 @@ class Reach(H2RState):
     the object's capsule along its axis from the grasp point (top, bottom) [m] that the arm
     keeps off (``None``: not used); ``entry_tol_m`` / ``pre_tol_m``: how close the via points
     must be reached [m]; ``entry_fingers``: how much of the entry offset lies along the
-    fingers (0: all along the approach direction); ``shift_m``: grasp point shift [m];
+    fingers (0: all along the approach direction); ``shift_m``: grasp point shift [m]
+    (``None``: the perceived class's own, ``ClassModel.grasp_shift_m``);
     ``candidates``: how many hand rolls about the object's axis are considered, best scored
     first (:func:`~.geometry.grasp_goals`), with the goal moved ``finger_shift_m`` [m] along
     the fingers (so the closing fingers do not pull the object back onto the wrist's flange)
@@ -90,7 +91,7 @@ class Reach(H2RState):
                  approach: str = "front",
                  obj_extent_m: tuple[float, float] | None = (0.12, 0.18),
                  entry_tol_m: float = 0.03, pre_tol_m: float = 0.012,
-                 entry_fingers: float = 0.0, shift_m: float = 0.03,
+                 entry_fingers: float = 0.0, shift_m: float | None = 0.03,
                  candidates: int = 6, relaxed_obj_margin_m: float | None = 0.0,
                  preview_tol_m: float = 0.010, finger_shift_m: float = 0.01,
                  moved_m: float | None = None, moved_frames: int = 3) -> None:
@@ -105,7 +106,8 @@ class Reach(H2RState):
         self.obj_extent_m = obj_extent_m
         self.entry_tol_m, self.pre_tol_m = float(entry_tol_m), float(pre_tol_m)
         self.entry_fingers = float(entry_fingers)
-        self.shift_m = float(shift_m)
+        self.shift_m = None if shift_m is None else float(shift_m)
+        self._shift_m = 0.0 if shift_m is None else float(shift_m)  # this reach's (on_enter)
         self.candidates = max(1, int(candidates))
         self.relaxed_obj_margin_m = relaxed_obj_margin_m
         self.preview_tol_m = float(preview_tol_m)
@@ -133,12 +135,14 @@ class Reach(H2RState):
         self._best, self._best_t = float("inf"), ctx.t_s
         if est is None:
             return
+        model = ctx.robot.class_model(est.class_name)
+        self._shift_m = model.grasp_shift_m if self.shift_m is None else self.shift_m
+        self._seek_m = model.seek_m if self.seek_m is None else self.seek_m
         passes = self._passes(est)
         if not passes:
             return
         self._goal = self._choose(ctx, passes)
         ctx.robot.commit_class(est.class_name)
-        self._seek_m = ctx.robot.class_seek_m if self.seek_m is None else self.seek_m
         ctx.robot.zero_load()
         ctx.robot.reach(self._goal, self._entry_point(self._goal))
         ctx.blackboard["goal"] = self._goal
@@ -149,7 +153,8 @@ class Reach(H2RState):
         margin. Goals outside the workspace test are left out."""
         def ranked(finger_shift_m: float) -> list:
             goals = grasp_goals(est, self.press_m, self.approach, self.obj_extent_m,
-                                self.shift_m, k=self.candidates, finger_shift_m=finger_shift_m)
+                                self._shift_m, k=self.candidates,
+                                finger_shift_m=finger_shift_m)
             return [g for g in goals if
                     self.min_reach_m <= reach_distance_m(g.p_base_grip_m) <= self.max_reach_m]
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fsm_handover.agent import AgentContext
-from fsm_handover.perception.object_tracker import ObjectEstimate
+from fsm_handover.perception.object_tracker import ClassModel, ObjectEstimate
 from fsm_handover.sim_backends.tactile import TactileReading
 from fsm_handover.states.h2r.agent import HandStatus, ReachPreview, ReachStatus
 from fsm_handover.states.h2r.machine import TRANSITIONS, build_receiver_machine
@@ -30,7 +30,7 @@ class ScriptedIO:
         self.latest = None
         self.last_seen_s = None
         self.class_mass_kg = 0.3
-        self.class_seek_m = 0.04
+        self.class_models = {"bottle": ClassModel(0.032, 0.3, 0.098, seek_m=0.04)}
         self.status = ReachStatus("reach", 0.1, 0.5, 1.0, False, False, 0.5)
         self.hand = HandStatus(False, False, 1.0)
         self.touch = NONE
@@ -73,6 +73,9 @@ class ScriptedIO:
 
     def commit_class(self, name):
         self.calls.append(f"class_{name}")
+
+    def class_model(self, name):
+        return self.class_models[name]
 
     def retract(self, duration_s):
         self.calls.append("retract")
@@ -554,26 +557,31 @@ def test_reach_that_arrives_without_a_touch_seeks_the_surface_farther_on():
     assert any(name == "reach.seek" for _, name, _ in ctx.events)
 
 
-@pytest.mark.parametrize("class_seek_m", [0.0, 0.05])
-def test_reach_without_its_own_seek_takes_the_perceived_class_s(class_seek_m):
-    """``seek_m=None`` (the scenario's default): the reach seeks as far as the class it
-    committed to says (``class_seek_m``: the banana's 0 leaves out the seek; its fingers
-    close where the last leg arrived)."""
+@pytest.mark.parametrize(("seek_m", "shift_m"), [(0.0, 0.03), (0.05, 0.015)])
+def test_reach_without_its_own_seek_and_shift_takes_the_perceived_class_s(seek_m, shift_m):
+    """``seek_m=None`` and ``shift_m=None`` (the scenario's defaults): the reach seeks as far
+    and shifts the grasp point as far along the axis as the perceived class's model says (the
+    banana's seek of 0 leaves out the seek: its fingers close where the last leg arrived)."""
     def setup(io, ctx, t):
         _goal_ctx(io, ctx, t)
         io.status = ReachStatus("reach", 0.002, 0.01, 1.0, True, False, 0.01)
 
     io = ScriptedIO()
-    io.class_seek_m = class_seek_m
-    params = {**WATCHING, "reach": {**WATCHING.get("reach", {}), "seek_m": None}}
+    io.class_models = {"bottle": ClassModel(0.032, 0.3, 0.098, seek_m=seek_m,
+                                            grasp_shift_m=shift_m)}
+    params = {**WATCHING, "reach": {**WATCHING["reach"], "seek_m": None, "shift_m": None}}
     rec, io, ctx = run_state("reach", setup, 100, params=params, io=io)
     assert rec.outcome == "reached"
     assert ctx.blackboard["reach_touch"] is False
-    assert io.calls.count("reach") == (4 if class_seek_m else 3)
+    assert io.calls.count("reach") == (4 if seek_m else 3)
     goal = ctx.blackboard["goal"]
     d = io.reach_goals[-1][0].p_base_grip_m - goal.p_base_grip_m
-    np.testing.assert_allclose(d, class_seek_m * goal.n_base_approach, atol=1e-12)
-    assert any(name == "reach.seek" for _, name, _ in ctx.events) == bool(class_seek_m)
+    np.testing.assert_allclose(d, seek_m * goal.n_base_approach, atol=1e-12)
+    assert any(name == "reach.seek" for _, name, _ in ctx.events) == bool(seek_m)
+    # the grasp point lies shift_m along the axis (z) past the estimate's
+    est = ctx.blackboard["estimate"]
+    along = (goal.p_base_grip_m - est.p_base_grasp_m) @ est.u_base_axis
+    assert along == pytest.approx(shift_m, abs=1e-9)
 
 
 def test_reach_that_stalls_at_the_goal_without_a_touch_seeks_before_it_closes():

@@ -96,7 +96,7 @@ def build_receiver_machine_for(sc: HumanToRobotScenario) -> Any:
                   "lost_after_s": st.lost_after_s},
         "reach": {"pre_m": st.pre_grasp_m, "approach_speed_mps": st.approach_speed_mps,
                   "timeout_s": st.reach_timeout_s, "moved_m": st.reach_watch_moved_m,
-                  "seek_m": st.reach_seek_m},
+                  "seek_m": st.reach_seek_m, "shift_m": st.reach_shift_m},
         "grasp": {"yield_s": st.grasp_yield_s or None},
         "take_load": {"lift_m": st.lift_m, "load_fraction": st.load_fraction,
                       "timeout_s": st.take_load_timeout_s},
