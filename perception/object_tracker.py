@@ -43,10 +43,13 @@ class ClassModel:
     [m]; ``fit_exclude_top_m`` / ``fit_exclude_bottom_m``: lengths at the top and at the
     bottom (the hand's end) left out of the axis fit [m]: a bottle's narrower neck, and the
     part the hand's fingers hide at the sides, would tilt it; ``grasp_shift_m``: how far the
-    reach moves the grasp point along the axis away from the human's hand [m]. The bottle
-    gets 1.5 cm: shifted 3 cm, its grip's upper fingers reached the body's shoulder, and under
-    `lab` two presentations at 30 deg slid out of the hand once the person had let go (seeds
-    1224462 and 233227757; both succeed at 1.5 cm). ``seek_m``: how far the reach's
+    reach moves the grasp point along the axis away from the human's hand [m] (3 cm: the
+    bottle's grip centre lies about 2 cm below its body's shoulder, so the index finger
+    reaches the neck; under `lab` two presentations at 30 deg, 1224462 and 233227757, slid
+    out of that grip once the person had let go. At 1.5 cm both succeed, but the forearm then
+    grazed an upright bottle in CI's ideal-world sweep (3757552657) and the sweep's median
+    time to grasp at 90 deg rose over 5 s, so it stays 3 cm pending a campaign).
+    ``seek_m``: how far the reach's
     last leg goes on past its goal when it arrives without a touch [m] (the camera may put
     the surface nearer than it is). A thin object gets none: pushed on, the banana meets the
     thumb's base together with the palm (`lab` campaigns of 2026-12-23: 92/100 at 60 deg with
@@ -63,7 +66,7 @@ class ClassModel:
 
 
 CLASS_MODELS: dict[str, ClassModel] = {
-    "bottle": ClassModel(0.032, 0.30, 0.098, 0.055, 0.06, grasp_shift_m=0.015),
+    "bottle": ClassModel(0.032, 0.30, 0.098, 0.055, 0.06),
     "banana": ClassModel(0.019, 0.15, 0.080, 0.0, 0.0, seek_m=0.0),
 }
 

@@ -165,9 +165,9 @@ class H2RStatesCfg:
         "short of the palm and dragged it out of the person's hand")
     reach_shift_m: float | None = spec(
         None, lo=0.0, hi=0.1, doc="the grasp point's shift along the object's axis away from "
-        "the person's hand [m]; none: the perceived class's own (bottle 0.015: at 0.03 its "
-        "upper fingers reached the body's shoulder and two presentations at 30 deg slid out "
-        "of the hand under lab; banana 0.03)")
+        "the person's hand [m]; none: the perceived class's own (0.03 for both; at 0.015 the "
+        "two lab presentations whose bottle slid out of the grip succeed, see "
+        "ClassModel.grasp_shift_m)")
     grasp_yield_s: float = spec(
         0.2, lo=0.0, hi=1.0, doc="while the fingers close the arm's reference follows the "
         "hand (this time constant [s], the arm's stated friction fed forward, at most 2 cm), "
