@@ -135,9 +135,11 @@ class Reach(H2RState):
         self._best, self._best_t = float("inf"), ctx.t_s
         if est is None:
             return
-        model = ctx.robot.class_model(est.class_name)
-        self._shift_m = model.grasp_shift_m if self.shift_m is None else self.shift_m
-        self._seek_m = model.seek_m if self.seek_m is None else self.seek_m
+        self._shift_m, self._seek_m = self.shift_m, self.seek_m
+        if self._shift_m is None or self._seek_m is None:  # the perceived class's own
+            model = ctx.robot.class_model(est.class_name)
+            self._shift_m = model.grasp_shift_m if self._shift_m is None else self._shift_m
+            self._seek_m = model.seek_m if self._seek_m is None else self._seek_m
         passes = self._passes(est)
         if not passes:
             return
