@@ -9,9 +9,13 @@ from fsm_handover.states.h2r._base import H2RState
 class Grasp(H2RState):
     """Outcomes: ``grasped`` (the palm and at least ``min_fingers`` fingers touching, with the
     hand settled or such a grip kept for ``grip_hold_s``; ``t_grasped_s`` on the blackboard),
-    ``retry`` (settled without it, the first ``retries`` times in an episode: the object was
-    not where the reach went, e.g. a person who took it back; the machine backs off and tracks
-    again), ``miss`` (settled without it after that), ``wrong_contact`` (an arm link touches
+    ``retry`` (settled without it and with nothing on the palm or a finger, the first
+    ``retries`` times in an episode: the object was not where the reach went, e.g. a person
+    who took it back; the machine backs off and tracks again), ``miss`` (the same after
+    that), ``partial_grip`` (settled without such a grip but with the palm or a finger on the
+    object: the machine keeps the hand as it is, since the closing's pull may have made the
+    person let go; opening it to try again dropped a banana under 25 mm of hand-eye error,
+    seed 3389259093 at 30 deg), ``wrong_contact`` (an arm link touches
     while neither the palm nor a finger does: the machine opens the hand and backs away),
     ``wrong_contact_gripping`` (an arm link touches while the palm or a finger touches the
     object too: the machine keeps the grip, since opening would drop an object the person may
@@ -34,9 +38,10 @@ class Grasp(H2RState):
     the bottle fell: lab seed 996269399 at 90 deg; the compliant arm alone still let the
     pull reach it under camera errors, the arm's friction holding the hand back)."""
 
-    outcomes = ("grasped", "retry", "miss", "wrong_contact", "wrong_contact_gripping",
-                "timeout", "timeout_touching")
-    failures = ("miss", "wrong_contact", "wrong_contact_gripping", "timeout_touching")
+    outcomes = ("grasped", "retry", "miss", "partial_grip", "wrong_contact",
+                "wrong_contact_gripping", "timeout", "timeout_touching")
+    failures = ("miss", "partial_grip", "wrong_contact", "wrong_contact_gripping",
+                "timeout_touching")
 
     def __init__(self, name: str = "grasp", *, min_fingers: int = 2, min_close_s: float = 0.25,
                  grip_hold_s: float = 0.2, retries: int = 1, timeout_s: float = 2.0,
@@ -87,6 +92,8 @@ class Grasp(H2RState):
                                    f"pad {int(tac.grip)}")
             io.squeeze_hand()
             return "grasped"
+        if touching:
+            return "partial_grip"
         done = ctx.blackboard.get("grasp_retries", 0)
         if done < self.retries:
             ctx.blackboard["grasp_retries"] = done + 1

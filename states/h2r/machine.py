@@ -37,6 +37,7 @@ TRANSITIONS: dict[tuple[str, str], str] = {
     ("back_off", "done"): "track",
     ("back_off", "timeout"): "safe_retreat",
     ("grasp", "miss"): "safe_retreat",
+    ("grasp", "partial_grip"): "safe_hold",
     ("grasp", "wrong_contact"): "safe_retreat",
     ("grasp", "wrong_contact_gripping"): "safe_hold",
     ("grasp", "timeout"): "safe_retreat",

@@ -43,6 +43,11 @@ BASE = dict(fault=False, touched=False, machine_outcome="failed", in_hand=False,
     ({"release_reason": "pulled", "in_hand": True, "failure": "grasp:timeout_touching"},
      "timeout_grasp"),
     ({"failure": "grasp:timeout"}, "timeout_grasp"),
+    # settled on the object without a grip, the hand kept closed: a miss, unless the object
+    # then fell (the drop is judged first)
+    ({"release_reason": None, "released": False, "failure": "grasp:partial_grip"}, "miss"),
+    ({"release_reason": "pulled", "on_floor": True, "failure": "grasp:partial_grip"},
+     "robot_dropped"),
     ({"machine_outcome": "done", "release_reason": "load_taken"}, "miss"),
     ({"machine_outcome": None, "released": False}, "episode_timeout"),
 ])

@@ -195,6 +195,10 @@ def _miss_again(io, ctx, t):  # the retry is spent
     _miss(io, ctx, t)
 
 
+def _partial(io, ctx, t):  # settled with one finger on the object: no grip, kept
+    io.touch, io.hand = replace(GRIP, fingers=1), HandStatus(True, True, 0.0)
+
+
 def _arm_touch(io, ctx, t):
     io.touch = ARM
 
@@ -263,6 +267,7 @@ CASES = {
     ("grasp", "grasped"): (_grasped, 100),
     ("grasp", "retry"): (_miss, 100),
     ("grasp", "miss"): (_miss_again, 100),
+    ("grasp", "partial_grip"): (_partial, 100),
     ("back_off", "done"): (_retreat_done, 100),
     ("back_off", "timeout"): (_retreat_busy, 400),
     ("grasp", "wrong_contact"): (_arm_touch, 100),

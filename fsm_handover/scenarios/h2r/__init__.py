@@ -78,7 +78,8 @@ def judge_outcome(*, fault: bool, touched: bool, machine_outcome: str | None, in
         state, reason = failure.split(":", 1)
         return {"dropped": "miss", "timeout": f"timeout_{state}",
                 "timeout_touching": f"timeout_{state}",
-                "wrong_contact_gripping": "wrong_contact"}.get(reason, reason)
+                "wrong_contact_gripping": "wrong_contact",
+                "partial_grip": "miss"}.get(reason, reason)
     return "episode_timeout"
 
 
