@@ -42,18 +42,20 @@ class ClassModel:
     ``grasp_from_top_m``: grasp point below the visible top (the end away from the hand)
     [m]; ``fit_exclude_top_m`` / ``fit_exclude_bottom_m``: lengths at the top and at the
     bottom (the hand's end) left out of the axis fit [m]: a bottle's narrower neck, and the
-    part the hand's fingers hide at the sides, would tilt it; ``grasp_shift_m``: how far the
-    reach moves the grasp point along the axis away from the human's hand [m] (3 cm: the
-    bottle's grip centre lies about 2 cm below its body's shoulder, so the index finger
-    reaches the neck; under `lab` two presentations at 30 deg, 1224462 and 233227757, slid
-    out of that grip once the person had let go. At 1.5 cm both succeed, but the forearm then
-    grazed an upright bottle in CI's ideal-world sweep (3757552657) and the sweep's median
-    time to grasp at 90 deg rose over 5 s, so it stays 3 cm pending a campaign).
-    ``seek_m``: how far the reach's
-    last leg goes on past its goal when it arrives without a touch [m] (the camera may put
-    the surface nearer than it is). A thin object gets none: pushed on, the banana meets the
-    thumb's base together with the palm (`lab` campaigns of 2026-12-23: 92/100 at 60 deg with
-    a 4 cm seek, 97/100 without).
+    part the hand's fingers hide at the sides, would tilt it.
+
+    ``grasp_shift_m``: how far the reach moves the grasp point along the axis away from the
+    human's hand [m]. At 3 cm the bottle's palm lay 2.6 cm below its body's shoulder and two
+    fingertips on the neck, 0.9 and 1.9 cm above it (`lab` seed 1224462 at 30 deg); that
+    bottle, and 233227757's, slid out of the grip along its axis once the person had let go.
+    At 1.5 cm both succeed, but the forearm then grazed an upright bottle in CI's ideal-world
+    sweep (3757552657) and the sweep's median time to grasp at 90 deg rose over 5 s, so it
+    stays 3 cm pending a campaign.
+
+    ``seek_m``: how far the reach's last leg goes on past its goal when it arrives without a
+    touch [m] (the camera may put the surface nearer than it is). A thin object gets none:
+    pushed on, the banana meets the thumb's base together with the palm (`lab` campaigns of
+    2026-12-23: 92/100 at 60 deg with a 4 cm seek, 97/100 without).
     """
 
     radius_m: float
