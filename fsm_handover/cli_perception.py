@@ -77,18 +77,22 @@ def cmd_dataset(args: argparse.Namespace) -> int:
             file=str(out),
             key="--out",
         )
-    cell = _cell_for(args.scenario, args.overrides)
-    from dataclasses import replace
+    if args.kind == "h2r":
+        summary = _h2r_dataset(args, out, n, seed)
+    else:
+        cell = _cell_for(args.scenario, args.overrides)
+        from dataclasses import replace
 
-    cell = replace(cell, shaft_type="CSE", extra_shafts=(ShaftPlacement("CSI"),))
-    backend = PybulletBackend(cell)
-    try:
-        gen = SceneGenerator(backend, randomize=args.randomize)
-        summary = generate_dataset(
-            out, n, seed, augment_train=args.augment, progress=not args.quiet, generator=gen
-        )
-    finally:
-        backend.close()
+        cell = replace(cell, shaft_type="CSE", extra_shafts=(ShaftPlacement("CSI"),))
+        backend = PybulletBackend(cell)
+        try:
+            gen = SceneGenerator(backend, randomize=args.randomize)
+            summary = generate_dataset(
+                out, n, seed, augment_train=args.augment, progress=not args.quiet,
+                generator=gen
+            )
+        finally:
+            backend.close()
     counts = ", ".join(f"{k} {v}" for k, v in summary.box_counts.items())
     print(
         f"{out}: {summary.n_rendered} rendered images, {summary.n_train} train / "
@@ -98,18 +102,40 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _h2r_dataset(args: argparse.Namespace, out: Path, n: int, seed: int):
+    """The human-to-robot cell's side-camera dataset (``--kind h2r``)."""
+    from fsm_handover.perception.dataset import generate_dataset
+    from fsm_handover.perception.h2r_dataset import H2RSceneGenerator
+    from fsm_handover.scenarios import load_scenario
+
+    sc = None
+    if args.scenario is not None:
+        sc = load_scenario(args.scenario, args.overrides)
+        if getattr(sc, "kind", None) != "h2r":
+            raise ConfigError(f"--kind h2r needs a human-to-robot scenario, not kind "
+                              f"{getattr(sc, 'kind', None)!r}", file=args.scenario, key="kind")
+    elif args.overrides:
+        raise ConfigError("--set needs --scenario FILE", key="--set")
+    with H2RSceneGenerator(sc, randomize=args.randomize, seed=seed) as gen:
+        return generate_dataset(out, n, seed, augment_train=args.augment,
+                                progress=not args.quiet, generator=gen)
+
+
 # -------------------------------------------------------------------------------- eval
 
 
-def _detector_for(name: str, model: str | None, holder: dict):
+def _detector_for(name: str, model: str | None, holder: dict, classes=None):
+    from fsm_handover.perception.detection import CLASSES
     from fsm_handover.perception.evaluation import make_detector
 
+    classes = tuple(CLASSES if classes is None else classes)
     if name == "oracle":  # fed from the labels of the image being evaluated
         return make_detector("oracle", project_fn=lambda: holder.get("truths", ()))
-    if name == "dnn":  # --model or the shipped robot-to-robot model
-        from fsm_handover.perception.dnn_detector import learned_detector
+    if name == "dnn":  # --model or the shipped model of the dataset's kind
+        from fsm_handover.perception.dnn_detector import kind_of_classes, learned_detector
 
-        return learned_detector(model, "shaft_r2r", key="--model", conf_threshold=EVAL_CONF)
+        return learned_detector(model, kind_of_classes(classes), classes, key="--model",
+                                conf_threshold=EVAL_CONF)
     if name == "frcnn_onnx":
         if not model:
             raise ConfigError("the frcnn_onnx detector needs --model FILE.onnx", key="--model")
@@ -129,12 +155,12 @@ def _dir_and_split(text: str, default: str) -> tuple[str, str]:
     return text, default
 
 
-def _evaluate_one(name: str, model: str | None, items, quiet: bool):
+def _evaluate_one(name: str, model: str | None, items, quiet: bool, classes):
     from fsm_handover.perception.dataset import progress_bar
     from fsm_handover.perception.evaluation import evaluate_detector
 
     holder: dict = {}
-    detector = _detector_for(name, model, holder)
+    detector = _detector_for(name, model, holder, classes)
     bar = progress_bar(len(items), f"{name}", quiet=quiet)
 
     def images():
@@ -143,14 +169,15 @@ def _evaluate_one(name: str, model: str | None, items, quiet: bool):
             yield it.load_rgb(), it.truths
 
     try:
-        return evaluate_detector(detector, images(), on_image=lambda i: bar.update())
+        return evaluate_detector(detector, images(), classes=classes,
+                                 on_image=lambda i: bar.update())
     finally:
         bar.close()
 
 
 def cmd_eval_detector(args: argparse.Namespace) -> int:
     """Evaluate detectors on dataset splits; prints Table I per dataset, writes JSON."""
-    from fsm_handover.perception.dataset import load_split
+    from fsm_handover.perception.dataset import dataset_classes, load_split
     from fsm_handover.perception.evaluation import format_rows
 
     names = args.detector or ["color"]
@@ -163,15 +190,16 @@ def cmd_eval_detector(args: argparse.Namespace) -> int:
         items = load_split(root, split)
         if not items:
             raise ConfigError(f"the {split} split is empty", file=str(root))
+        classes = dataset_classes(root)
         rows = []
         for name in names:
-            ev = _evaluate_one(name, models.get(name), items, args.quiet)
+            ev = _evaluate_one(name, models.get(name), items, args.quiet, classes)
             rows.append((f"{name} (ours)", ev))
             results.append(
                 {**ev.to_json(), "detector": name, "split": split, "dataset": str(root)}
             )
         print(f"{root} [{split}]")
-        print(format_rows(rows))
+        print(format_rows(rows, classes=classes))
         print()
     data = results[0] if len(results) == 1 else {"evaluations": results}
     if args.json:
@@ -247,8 +275,11 @@ def add_parsers(
     """Add the perception subcommands to the CLI's subparsers."""
     p = sub.add_parser(
         "dataset",
-        help="render a labelled shaft dataset (VOC + YOLO) from the giver's wrist camera",
+        help="render a labelled dataset (VOC + YOLO): shafts from the giver's wrist camera, "
+        "or (--kind h2r) the presented bottle and banana from the receiver's side camera",
     )
+    p.add_argument("--kind", choices=("shaft_r2r", "h2r"), default="shaft_r2r",
+                   help="which cell and camera (default shaft_r2r)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--images", required=True, help="number of rendered images")
     p.add_argument("--seed", default="0", help="random seed (default 0)")
@@ -314,10 +345,9 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
         threads=_positive_int(args.threads, "--threads"),
         eval_every=_positive_int(args.eval_every, "--eval-every"),
         max_minutes=None if args.minutes is None else float(args.minutes),
+        classes=_common_classes([*args.datasets, *(args.val or [])]),
+        input_wh=None if args.input is None else _size_wh(args.input, "--input"),
     )
-    for d in [*args.datasets, *(args.val or [])]:
-        if not Path(d, "train.txt").is_file():
-            raise ConfigError("not a dataset written by 'fsm-handover dataset'", file=str(d))
     out = Path(args.out)
     log_path = out.with_suffix(".log.jsonl")
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -333,6 +363,33 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
     card = write_card(out, summary)
     print(f"wrote {out} and its card {card}; curve in {log_path}")
     return EXIT_OK
+
+
+def _common_classes(roots: list[str]) -> tuple[str, ...]:
+    """The classes every dataset in ``roots`` lists (ConfigError naming one that differs)."""
+    from fsm_handover.perception.dataset import dataset_classes
+
+    classes: tuple[str, ...] | None = None
+    for d in roots:
+        if not Path(d, "train.txt").is_file():
+            raise ConfigError("not a dataset written by 'fsm-handover dataset'", file=str(d))
+        these = dataset_classes(d)
+        if classes is None:
+            classes = these
+        elif these != classes:
+            raise ConfigError(f"its classes {list(these)} differ from {list(classes)} of "
+                              f"{roots[0]}", file=str(Path(d, "classes.txt")))
+    assert classes is not None
+    return classes
+
+
+def _size_wh(text: str, flag: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ConfigError(f"expected WIDTHxHEIGHT, e.g. 256x192, found {text!r}",
+                          key=flag) from None
+    return w, h
 
 
 def add_train_parser(sub: argparse._SubParsersAction) -> None:
@@ -352,6 +409,8 @@ def add_train_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", default="0")
     p.add_argument("--threads", default="1", help="torch threads (default 1)")
     p.add_argument("--eval-every", default="2", help="epochs between validation mAPs")
+    p.add_argument("--input", help="network input WIDTHxHEIGHT [px], multiples of 32 "
+                   "(default: yolo 384x288, frcnn 320x240)")
     p.add_argument("--minutes", help="wall-time budget: the schedule ends and training stops "
                    "when it is spent, if before --epochs")
     p.set_defaults(func=cmd_train_detector)

@@ -740,7 +740,9 @@ def generate_dataset(
 
     ``seed`` fixes scenes, split and augmentations; ``progress``: a progress bar on stderr
     (shown only when stderr is a terminal, see :func:`progress_bar`); ``generator``: reuse a
-    :class:`SceneGenerator` (default: one is built and closed).
+    :class:`SceneGenerator` (default: one is built and closed), or another generator with a
+    ``sample(rng)`` and a ``classes`` tuple (e.g. :class:`~.h2r_dataset.H2RSceneGenerator`),
+    whose classes ``classes.txt`` lists.
     """
     n = int(n_images)
     if n < 1:
@@ -748,14 +750,15 @@ def generate_dataset(
     root = Path(out_dir)
     for sub in ("images", "Annotations", "labels"):
         (root / sub).mkdir(parents=True, exist_ok=True)
-    (root / "classes.txt").write_text("\n".join(CLASSES) + "\n")
+    gen = generator if generator is not None else SceneGenerator()
+    classes = tuple(getattr(gen, "classes", CLASSES))
+    (root / "classes.txt").write_text("\n".join(classes) + "\n")
     rng = np.random.default_rng(seed)
     scene_rng, split_rng, aug_rng = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 3))
     train, test = split_indices(n, split_rng, train_fraction)
     train_set = set(train)
-    gen = generator if generator is not None else SceneGenerator()
     bar = progress_bar(n, "rendering", quiet=not progress)
-    counts = {c: 0 for c in CLASSES}
+    counts = {c: 0 for c in classes}
     train_lines: list[str] = []
     test_lines: list[str] = []
     try:
@@ -774,7 +777,7 @@ def generate_dataset(
                     (root / "Annotations" / f"{stem}.xml").write_text(
                         voc_xml(f"{stem}.png", wh, boxes, trunc)
                     )
-                    (root / "labels" / f"{stem}.txt").write_text(yolo_lines(wh, boxes))
+                    (root / "labels" / f"{stem}.txt").write_text(yolo_lines(wh, boxes, classes))
                     (train_lines if split == "train" else test_lines).append(f"images/{stem}.png")
                     meta = {"image": f"images/{stem}.png", "split": split, "augment": kind}
                     meta.update(s.meta)
@@ -812,6 +815,19 @@ class LabeledImage:
 
 
 SPLITS = ("train", "test", "all")
+
+
+def dataset_classes(root: str | Path) -> tuple[str, ...]:
+    """The class names of a dataset, in label order (its ``classes.txt``)."""
+    path = Path(root) / "classes.txt"
+    if not path.is_file():
+        raise ConfigError("missing classes.txt; not a dataset written by 'fsm-handover "
+                          "dataset'", file=str(Path(root)))
+    names = tuple(line.strip() for line in path.read_text().splitlines() if line.strip())
+    if not names or len(set(names)) != len(names):
+        raise ConfigError(f"expected unique class names, one per line, got {list(names)}",
+                          file=str(path))
+    return names
 
 
 def load_split(root: str | Path, split: str = "test") -> list[LabeledImage]:

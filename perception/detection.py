@@ -26,6 +26,9 @@ from ._validate import frozen_array
 CLASSES: tuple[str, ...] = ("CSE", "CSI", "RB")
 """The paper's classes: counter-rotating shaft exhaust, shaft intake, roller bearing."""
 
+H2R_CLASSES: tuple[str, ...] = ("bottle", "banana")
+"""The human-to-robot detector's classes, in model order (the receiver's object models)."""
+
 SHAFT_CLASSES: tuple[str, ...] = ("CSE", "CSI")
 """The classes that are shafts (the others are their parts)."""
 

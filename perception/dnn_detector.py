@@ -50,7 +50,7 @@ from fsm_handover.errors import FsmHandoverError
 from fsm_handover.plugins import register
 
 from ._validate import check_fraction, check_rgb
-from .detection import CLASSES, Detection
+from .detection import CLASSES, H2R_CLASSES, Detection
 
 LAYOUTS = ("auto", "yolov4", "darknet", "yolov8")
 BOX_UNITS = ("auto", "pixels", "normalized")
@@ -408,8 +408,23 @@ class DnnDetector:
 
 # ---------------------------------------------------------------------------------- shipped
 
-SHIPPED_MODELS = {"shaft_r2r": "shaft_r2r_yolo.onnx"}
+SHIPPED_MODELS = {"shaft_r2r": "shaft_r2r_yolo.onnx", "h2r": "h2r_yolo.onnx"}
 """The shipped one-stage model of each scenario kind, in :mod:`fsm_handover.models`."""
+
+KIND_CLASSES = {"shaft_r2r": tuple(CLASSES), "h2r": H2R_CLASSES}
+"""The detector classes of each scenario kind, in model order."""
+
+
+def kind_of_classes(classes: Sequence[str]) -> str:
+    """The scenario kind whose detector has ``classes`` (ConfigError if none has)."""
+    from fsm_handover.errors import ConfigError
+
+    for kind, names in KIND_CLASSES.items():
+        if tuple(classes) == names:
+            return kind
+    raise ConfigError(f"no scenario kind detects the classes {list(classes)} (known: "
+                      f"{ {k: list(v) for k, v in KIND_CLASSES.items()} })",
+                      key="classes.txt")
 
 
 def shipped_model(kind: str) -> Path:

@@ -131,12 +131,15 @@ def format_table(ev: DetectorEvaluation, name: str = "color (ours)", where: str 
     return format_rows([(name, ev)], where)
 
 
-def format_rows(rows: Sequence[tuple[str, DetectorEvaluation]], where: str = "CPU") -> str:
-    """Table I of the paper with one row per ``(name, evaluation)`` of ours."""
+def format_rows(rows: Sequence[tuple[str, DetectorEvaluation]], where: str = "CPU",
+                classes: Sequence[str] = CLASSES) -> str:
+    """Table I of the paper with one row per ``(name, evaluation)`` of ours; for other
+    ``classes`` than the shafts' (the human-to-robot set) the same table without the
+    paper's rows, which are Table I's (robot-to-robot) only."""
     ev = rows[0][1]
-    head = (
-        f"{'detector':24s} {'CSE':>6s} {'CSI':>6s} {'RB':>6s} {'mAP@0.5':>8s} {'time/image':>16s}"
-    )
+    classes = tuple(classes)
+    cols = " ".join(f"{c:>6s}" for c in classes)
+    head = f"{'detector':24s} {cols} {'mAP@0.5':>8s} {'time/image':>16s}"
     lines = [
         f"AVERAGE PRECISION FOR IOU VALUE OF {ev.iou_threshold:g} ({ev.images} images)",
         head,
@@ -146,11 +149,11 @@ def format_rows(rows: Sequence[tuple[str, DetectorEvaluation]], where: str = "CP
     def fmt(v: float) -> str:
         return "   n/a" if v is None or math.isnan(v) else f"{v:6.3f}"
 
-    for label, ap, ms, hw in PAPER_ROWS:
+    for label, ap, ms, hw in PAPER_ROWS if classes == tuple(CLASSES) else ():
         cells = " ".join(fmt(ap[c]) for c in CLASSES)
         lines.append(f"{label:24s} {cells} {PAPER_MAP[label]:8.3f} {f'{ms:.0f} ms ({hw})':>16s}")
     for name, ev in rows:
-        cells = " ".join(fmt(ev.ap.get(c, math.nan)) for c in CLASSES)
+        cells = " ".join(fmt(ev.ap.get(c, math.nan)) for c in classes)
         mp = "     n/a" if math.isnan(ev.map50) else f"{ev.map50:8.3f}"
         lines.append(f"{name:24s} {cells} {mp} {f'{ev.ms_per_image:.1f} ms ({where})':>16s}")
     return "\n".join(lines)

@@ -57,6 +57,8 @@ class TrainConfig:
     max_val_images: int = 100
     max_minutes: float | None = None
     classes: tuple[str, ...] = CLASSES
+    input_wh: tuple[int, int] | None = None
+    """Network input (width, height) [px], multiples of 32 (default: the arch's)."""
 
 
 def _load(roots: Sequence[str | Path], split: str, size_wh, classes):
@@ -166,6 +168,11 @@ def train(
     rng = np.random.default_rng(cfg.seed)
     classes = tuple(cfg.classes)
     size_wh = YOLO_INPUT_WH if cfg.arch == "yolo" else FRCNN_INPUT_WH
+    if cfg.input_wh is not None:
+        size_wh = (int(cfg.input_wh[0]), int(cfg.input_wh[1]))
+        if min(size_wh) < 32 or size_wh[0] % 32 or size_wh[1] % 32:
+            raise ConfigError(f"expected a width and height that are multiples of 32, got "
+                              f"{size_wh[0]}x{size_wh[1]}", key="--input")
     t0 = time.perf_counter()
     imgs, targets, _, _ = _load(datasets, "train", size_wh, classes)
     if len(targets) == 0:

@@ -220,6 +220,19 @@ class H2RCell(SteppedCell):
         self.human.calibrate_grip_sign()
         self.human.reset_to_start()
 
+    def save_restart_state(self) -> None:
+        """Save the state :meth:`restart` returns to again, now: for an offline tool that
+        added bodies to the cell before its first restart (pybullet restores a state only
+        into a world with the same bodies). Call it before stepping the cell."""
+        self._check_open()
+        if self._snapshot is None:
+            raise BackendError("save_restart_state() is for position-mode cells without a "
+                               "reality draw")
+        if self.n_steps:
+            raise BackendError("save_restart_state() must come before the first step")
+        p.removeState(self._snapshot, physicsClientId=self.cid)
+        self._snapshot = p.saveState(physicsClientId=self.cid)
+
     def restart(self, T_base_obj_present: np.ndarray, seed: int) -> None:
         """Start again at time 0 without reloading anything (learning environments): the
         physics state saved after the build is restored, the arm is back at ``q0_rad`` with

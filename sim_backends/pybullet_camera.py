@@ -328,9 +328,11 @@ class PybulletCamera:
         """Current pose of the optical frame in the robot base frame."""
         return self.mount.T_base_cam()
 
-    def render(self, *, segmentation: bool = False, downscale: int = 1):
+    def render(self, *, segmentation: bool = False, downscale: int = 1, lighting=None):
         """Render now (no rate limit, no noise): (rgb uint8 HxWx3, zbuffer HxW, seg or None);
-        ``downscale``: the image binned by this factor."""
+        ``downscale``: the image binned by this factor; ``lighting``: a
+        :class:`~.scene_extras.Lighting` for this render instead of the camera's own (offline
+        tools: the randomised datasets)."""
         cfg, _, proj = self._view(downscale)
         T_world_cam = self.mount.T_world_cam()
         if self._T_nominal_true is not None:  # the camera is not where its model says
@@ -348,10 +350,9 @@ class PybulletCamera:
             projectionMatrix=proj,
             renderer=self._renderer,
             flags=flags,
-            shadow=0,
-            lightDirection=self._light,
             physicsClientId=self._cid,
-            **self._light_kw,
+            **(lighting.kwargs() if lighting is not None
+               else {"shadow": 0, "lightDirection": self._light, **self._light_kw}),
         )
         rgba = np.asarray(rgba, dtype=np.uint8).reshape(cfg.height_px, cfg.width_px, 4)
         zbuf = np.asarray(zbuf, dtype=np.float32).reshape(cfg.height_px, cfg.width_px)

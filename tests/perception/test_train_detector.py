@@ -54,3 +54,25 @@ def test_one_epoch_trains_exports_and_runs(arch, tiny, tmp_path, capsys):
         det = make_detector("frcnn_onnx", model_path=model)
     dets = det.detect(load_split(tiny, "all")[0].load_rgb())
     assert all(d.class_name in card["classes"] for d in dets)
+
+
+def test_h2r_dataset_trains_a_bottle_banana_model(tmp_path, capsys):
+    """The classes come from the dataset (bottle, banana), the input size from --input; the
+    model is then the kind's: the h2r scenario's dnn detector loads it."""
+    pytest.importorskip("torch")
+    ds = tmp_path / "h2r"
+    assert main(["dataset", "--kind", "h2r", "--out", str(ds), "--images", "6", "--seed",
+                 "9", "--randomize", "--quiet"]) == 0
+    model = tmp_path / "h2r.onnx"
+    assert main(["train-detector", str(ds), "--out", str(model), "--epochs", "1",
+                 "--batch", "2", "--input", "256x192"]) == 0
+    card = json.loads(model.with_suffix(".json").read_text())
+    assert card["classes"] == ["bottle", "banana"]
+    assert card["input_size_wh"] == [256, 192]
+    from fsm_handover.perception.detection import H2R_CLASSES
+    from fsm_handover.perception.dnn_detector import learned_detector
+
+    det = learned_detector(model, "h2r", H2R_CLASSES)
+    assert det.input_size_wh == (256, 192)
+    assert main(["train-detector", str(ds), "--out", str(model), "--input", "250x192"]) == 2
+    assert "multiples of 32" in capsys.readouterr().err

@@ -82,6 +82,12 @@ def build_detector(sc: HumanToRobotScenario, cell: Any, seed: int) -> Any:
             return [] if box is None else [Detection(name, box)]
 
         return cls(project, miss_rate=d.miss_rate, jitter_px=d.jitter_px, seed=int(seed) + 2)
+    if d.name == "dnn":  # the given ONNX file or the shipped model, sized by its card
+        from fsm_handover.perception.detection import H2R_CLASSES
+        from fsm_handover.perception.dnn_detector import learned_detector
+
+        return learned_detector(d.model_path or None, "h2r", H2R_CLASSES,
+                                conf_threshold=d.score_threshold)
     return cls()
 
 

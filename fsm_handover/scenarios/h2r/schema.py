@@ -128,11 +128,16 @@ class H2RControllersCfg:
 
 @dataclass(frozen=True)
 class H2RDetectorCfg:
-    """The detector plugin (``oracle``: truth boxes with imperfections; ``h2r_color``)."""
+    """The detector plugin (``oracle``: truth boxes with imperfections; ``h2r_color``: the
+    objects' colours; ``dnn``: a learned one-stage model, with an empty ``model_path`` the
+    shipped ``h2r_yolo.onnx``, keeping boxes scored ``score_threshold`` or more).
+    ``miss_rate`` / ``jitter_px``: the oracle's imperfections."""
 
     name: str = spec("oracle", plugin="detector")
     miss_rate: float = spec(0.0, lo=0.0, hi=1.0)
     jitter_px: float = spec(0.5, lo=0.0, hi=20.0)
+    model_path: str = spec("", doc="dnn: an ONNX model of the classes bottle, banana")
+    score_threshold: float = spec(0.5, lo=0.0, hi=1.0)
 
 
 @dataclass(frozen=True)
