@@ -178,11 +178,12 @@ def _evaluate_one(name: str, model: str | None, items, quiet: bool, classes):
 def cmd_eval_detector(args: argparse.Namespace) -> int:
     """Evaluate detectors on dataset splits; prints Table I per dataset, writes JSON."""
     from fsm_handover.perception.dataset import dataset_classes, load_split
+    from fsm_handover.perception.dnn_detector import kind_of_classes
     from fsm_handover.perception.evaluation import format_rows
 
-    names = args.detector or ["color"]
+    default_colour = {"shaft_r2r": "color", "h2r": "h2r_color"}
     models = {"dnn": args.model, "frcnn_onnx": args.frcnn_model}
-    if args.model and "dnn" not in names:
+    if args.model and "dnn" not in (args.detector or ()):
         raise ConfigError("--model is only for the dnn detector", key="--model")
     results = []
     for text in args.dir:
@@ -191,6 +192,7 @@ def cmd_eval_detector(args: argparse.Namespace) -> int:
         if not items:
             raise ConfigError(f"the {split} split is empty", file=str(root))
         classes = dataset_classes(root)
+        names = args.detector or [default_colour[kind_of_classes(classes)]]
         rows = []
         for name in names:
             ev = _evaluate_one(name, models.get(name), items, args.quiet, classes)
@@ -308,8 +310,9 @@ def add_parsers(
     )
     p.add_argument(
         "--detector", action="append",
-        help="detector plugin, repeatable: one row each (default: color; dnn: the shipped "
-        "one-stage model unless --model; frcnn_onnx: --frcnn-model)",
+        help="detector plugin, repeatable: one row each (default: the kind's colour detector, "
+        "color or h2r_color; dnn: the kind's shipped one-stage model unless --model; "
+        "frcnn_onnx: --frcnn-model)",
     )
     p.add_argument("--model", help="model file for the dnn detector (.onnx)")
     p.add_argument("--frcnn-model", help="model file for the frcnn_onnx detector (.onnx)")

@@ -159,7 +159,9 @@ class DetectorCfg:
     name: str = spec("color", plugin="detector")
     model_path: str = ""
     config_path: str = ""
-    score_threshold: float = spec(0.5, lo=0.0, hi=1.0)
+    score_threshold: float | None = spec(
+        None, lo=0.0, hi=1.0, doc="dnn: boxes scored this or more are kept; none: the model "
+        "card's operating point (its score_threshold, chosen on validation images), else 0.5")
 
 
 # ---------------------------------------------------------------------------- validation

@@ -411,6 +411,9 @@ class DnnDetector:
 SHIPPED_MODELS = {"shaft_r2r": "shaft_r2r_yolo.onnx", "h2r": "h2r_yolo.onnx"}
 """The shipped one-stage model of each scenario kind, in :mod:`fsm_handover.models`."""
 
+DEFAULT_SCORE = 0.5
+"""The score threshold of a model whose card states none."""
+
 KIND_CLASSES = {"shaft_r2r": tuple(CLASSES), "h2r": H2R_CLASSES}
 """The detector classes of each scenario kind, in model order."""
 
@@ -470,6 +473,9 @@ def learned_detector(
     """A set-up :class:`DnnDetector` for ``model_path`` (default: the shipped model of
     ``kind``), with the input size of its model card when it has one.
 
+    ``conf_threshold=None``: the card's ``score_threshold`` (the operating point chosen on
+    validation images, ``benchmarks/detector_threshold.py``), else :data:`DEFAULT_SCORE`.
+
     Bad input raises :class:`~fsm_handover.errors.ConfigError` naming the file: a missing
     file, a card whose classes are not ``class_names``, a network whose output does not
     fit ``len(class_names)`` classes.
@@ -492,6 +498,8 @@ def learned_detector(
             )
         if "input_size_wh" in card:
             kwargs.setdefault("input_size", tuple(int(v) for v in card["input_size_wh"]))
+    if kwargs.get("conf_threshold", 0.25) is None:  # the card's operating point, else 0.5
+        kwargs["conf_threshold"] = float((card or {}).get("score_threshold", DEFAULT_SCORE))
     try:
         det = DnnDetector(path, class_names=names, **kwargs)
         det.setup()

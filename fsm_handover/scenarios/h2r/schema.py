@@ -137,7 +137,9 @@ class H2RDetectorCfg:
     miss_rate: float = spec(0.0, lo=0.0, hi=1.0)
     jitter_px: float = spec(0.5, lo=0.0, hi=20.0)
     model_path: str = spec("", doc="dnn: an ONNX model of the classes bottle, banana")
-    score_threshold: float = spec(0.5, lo=0.0, hi=1.0)
+    score_threshold: float | None = spec(
+        None, lo=0.0, hi=1.0, doc="dnn: boxes scored this or more are kept; none: the model "
+        "card's operating point (its score_threshold, chosen on validation images), else 0.5")
 
 
 @dataclass(frozen=True)

@@ -91,7 +91,8 @@ def build_detector(sc: ShaftScenario, truth: Any) -> Any:
         return learned_detector(d.model_path or None, "shaft_r2r",
                                 conf_threshold=d.score_threshold)
     elif d.name == "dnn":
-        det = cls(d.model_path, d.config_path or None, conf_threshold=d.score_threshold)
+        det = cls(d.model_path, d.config_path or None,
+                  conf_threshold=0.5 if d.score_threshold is None else d.score_threshold)
     else:
         det = cls()
     if hasattr(det, "setup"):
