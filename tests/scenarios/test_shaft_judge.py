@@ -161,6 +161,22 @@ def test_a_giver_that_kept_the_shaft_withheld_it(receiver_final):
     assert judge(mon, finals, False) != "giver_withheld"
 
 
+def test_a_receiver_whose_grip_slipped_is_judged_so():
+    """The receiver's pull ended ``grip_slipping`` and it kept the shaft, the giver having let
+    go and retreated (lab CSE seed 2429370086 under a payload 80 % heavier than its CAD):
+    ``grip_slipped``, not a bare ``failed``; with the giver still holding, ``giver_withheld``
+    comes first."""
+    truth = ScriptedTruth()
+    mon = HandoverMonitor(truth, dt_s=0.001)
+    holding(truth, ("giver", "receiver"))
+    t = run(mon, truth, 5, 0.0)
+    finals = {"giver": "receiver_absent", "receiver": "grip_slipping"}
+    assert judge(mon, finals, False) == "giver_withheld"
+    holding(truth, ("receiver",))
+    run(mon, truth, 5, t)
+    assert judge(mon, {"giver": "done", "receiver": "grip_slipping"}, False) == "grip_slipped"
+
+
 @pytest.mark.parametrize(("pull_N", "tug"), [(50.0, True), (30.0, False)])
 def test_tug_of_war_is_judged_on_the_true_window_mean(pull_N, tug):
     """Both robots pulling the shaft apart with a chattering force (twice the mean every

@@ -16,7 +16,10 @@ closed without the shaft, and in truth the giver still holds the shaft alone),
 concluded that the giver kept it: ``giver_kept``), ``giver_withheld`` (the giver's machine
 ended ``receiver_absent``: no pull came within its hold's timeout, or its estimate scattered
 too much to release on, and it keeps the shaft; in truth it still holds it, whatever the
-receiver's machine believes), ``timeout``, ``fault`` (a state raised, or
+receiver's machine believes), ``grip_slipped`` (the receiver's machine ended
+``grip_slipping``: its grip narrowed along the shaft during the pull, so it stopped pulling
+and kept what grip it had; nothing fell, and the giver, if it let go, had felt the pull
+first), ``timeout``, ``fault`` (a state raised, or
 an arm's safety reflex stopped it: set by the episode loop); plus ``failed`` for any other
 failure final state of a machine.
 """
@@ -41,7 +44,7 @@ ENVIRONMENT = ("table", "box")
 OUTCOMES = ("success", "drop", "premature_release", "tug_of_war", "collision",
             "marker_never_stable", "no_contact", "detect_failed", "grasp_failed",
             "retreat_failed", "receiver_missed", "handover_unconfirmed", "giver_withheld",
-            "timeout", "fault", "failed")
+            "grip_slipped", "timeout", "fault", "failed")
 
 
 def _add(acc: list[float], f: tuple[float, float, float], sign: float) -> None:
@@ -280,6 +283,8 @@ def judge(monitor: HandoverMonitor, finals: dict[str, str | None], timed_out: bo
         return "handover_unconfirmed"
     if g == "receiver_absent" and m.giver_holds:
         return "giver_withheld"
+    if r == "grip_slipping":
+        return "grip_slipped"
     success = (
         g == "done" and r == "done" and m.receiver_holds and not m.giver_holds
         and not m.shaft_on_env and m.t_giver_released_s is not None
