@@ -134,8 +134,21 @@ class H2RAgent(Agent):
             self.reflex(exc)
 
 
+LEARNED_BOX_MARGIN_PX = 8
+COLOUR_BOX_MARGIN_PX = 3
+
+
+def tracker_box_margin_px(d: Any) -> int:
+    """The tracker's box margin [px] for detector config ``d`` (its ``box_margin_px``, or
+    by the detector: a learned box's edges jitter, a colour blob's box is the blob's)."""
+    if d.box_margin_px is not None:
+        return int(d.box_margin_px)
+    return LEARNED_BOX_MARGIN_PX if d.name == "dnn" else COLOUR_BOX_MARGIN_PX
+
+
 def build_receiver(sc: HumanToRobotScenario, cell: Any, seed: int) -> H2RAgent:
     """The receiver agent of one episode (it sees only its robot interface)."""
+    from fsm_handover.perception.object_tracker import ObjectTracker
     from fsm_handover.states.h2r.agent import ArmGains, ReceiverAgent
 
     c = sc.controllers
@@ -148,6 +161,7 @@ def build_receiver(sc: HumanToRobotScenario, cell: Any, seed: int) -> H2RAgent:
         hand_force_limit_Nm=c.hand_force_limit_Nm, hand_hold_force_Nm=c.hand_hold_force_Nm,
         friction_model=nominal_friction("ur3") if c.friction_compensation else None,
         reach_accel_radps2=c.reach_accel_radps2,
+        tracker=ObjectTracker(box_margin_px=tracker_box_margin_px(sc.perception.detector)),
     )
     ctx = AgentContext(t_s=cell.t_s, agent="receiver", cfg=agent_view(sc), robot=io)
     return H2RAgent("receiver", ctx, build_receiver_machine_for(sc))

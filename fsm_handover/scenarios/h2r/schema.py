@@ -137,6 +137,11 @@ class H2RDetectorCfg:
     miss_rate: float = spec(0.0, lo=0.0, hi=1.0)
     jitter_px: float = spec(0.5, lo=0.0, hi=20.0)
     model_path: str = spec("", doc="dnn: an ONNX model of the classes bottle, banana")
+    box_margin_px: int | None = spec(
+        None, lo=0, hi=30, doc="how far the tracker looks beyond the detector's box for the "
+        "object's colour pixels [px]; none: 3 for a colour or oracle box, 8 for a learned one "
+        "(its regressed edges jitter by up to 7 px between frames: the lab banana of seed "
+        "443953831 at 0 deg, cut at one end or the other, never looked still)")
     score_threshold: float | None = spec(
         None, lo=0.0, hi=1.0, doc="dnn: boxes scored this or more are kept; none: the model "
         "card's operating point (its score_threshold, chosen on validation images), else 0.5")
