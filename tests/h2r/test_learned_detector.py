@@ -27,3 +27,26 @@ def test_a_bad_model_exits_2_naming_the_file(model, tmp_path, capsys):
     if model == "r2r":
         assert "bottle" in err
         assert "CSE" in err
+
+
+@pytest.mark.parametrize(("name", "margin", "want"), [
+    ("h2r_color", None, 3), ("oracle", None, 3), ("dnn", None, 8), ("dnn", 5, 5),
+    ("h2r_color", 0, 0)])
+def test_the_tracker_box_margin_follows_the_detector(name, margin, want):
+    """A learned box's edges jitter: the tracker looks 8 px beyond it (3 px beyond a colour
+    or oracle box, as before) unless perception.detector.box_margin_px says otherwise."""
+    from fsm_handover.scenarios import load_scenario
+    from fsm_handover.scenarios.h2r.build import tracker_box_margin_px
+
+    sets = [f"perception.detector.name={name}"]
+    if margin is not None:
+        sets.append(f"perception.detector.box_margin_px={margin}")
+    sc = load_scenario(SCENARIO, sets)
+    assert tracker_box_margin_px(sc.perception.detector) == want
+
+
+def test_a_negative_box_margin_is_refused(tmp_path, capsys):
+    rc = main(["run", SCENARIO, "--out", str(tmp_path / "run"),
+               "--set", "perception.detector.box_margin_px=-1"])
+    assert rc == 2
+    assert "box_margin_px" in capsys.readouterr().err
