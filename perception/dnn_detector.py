@@ -498,7 +498,7 @@ def learned_detector(
             )
         if "input_size_wh" in card:
             kwargs.setdefault("input_size", tuple(int(v) for v in card["input_size_wh"]))
-    if kwargs.get("conf_threshold", 0.25) is None:  # the card's operating point, else 0.5
+    if "conf_threshold" in kwargs and kwargs["conf_threshold"] is None:  # the card's, else 0.5
         kwargs["conf_threshold"] = float((card or {}).get("score_threshold", DEFAULT_SCORE))
     try:
         det = DnnDetector(path, class_names=names, **kwargs)

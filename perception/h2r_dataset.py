@@ -32,7 +32,6 @@ costs a :meth:`~fsm_handover.sim_backends.h2r_cell.H2RCell.restart`, not a rebui
 
 from __future__ import annotations
 
-import colorsys
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -42,12 +41,12 @@ import numpy as np
 from fsm_handover.errors import FsmHandoverError
 
 from .detection import H2R_CLASSES, Detection
+from .domain_randomization import PARK_Z_M, _hsv
 
 MIN_VISIBLE_PX = 12
 """Fewest visible object pixels that still get a box."""
 
 MAX_DISTRACTORS = 5
-PARK_Z_M = -20.0
 
 BOTTLE_FINISHES = {
     "clear_blue": ((0.50, 0.58), (0.35, 0.8), (0.55, 0.95)),
@@ -63,11 +62,6 @@ BANANA_FINISHES = {
     "ripe": ((0.09, 0.12), (0.6, 0.9), (0.45, 0.75)),
 }
 SKIN_HSV = ((0.03, 0.09), (0.25, 0.6), (0.25, 0.95))
-
-
-def _hsv(rng: np.random.Generator, h, s, v) -> list[float]:
-    return [float(c) for c in colorsys.hsv_to_rgb(rng.uniform(*h) % 1.0, rng.uniform(*s),
-                                                  rng.uniform(*v))]
 
 
 @dataclass(frozen=True, eq=False)
@@ -245,11 +239,9 @@ class H2RSceneGenerator:
         finishes = BOTTLE_FINISHES if name == "bottle" else BANANA_FINISHES
         finish = list(finishes)[int(rng.integers(len(finishes)))]
         rgb = _hsv(rng, *finishes[finish])
-        n_vis = len(p.getVisualShapeData(cell.object_uid, physicsClientId=cid))
-        if n_vis:
-            p.changeVisualShape(cell.object_uid, -1, rgbaColor=[*rgb, 1.0],
-                                specularColor=[float(rng.uniform(0.0, 1.0))] * 3,
-                                physicsClientId=cid)
+        p.changeVisualShape(cell.object_uid, -1, rgbaColor=[*rgb, 1.0],
+                            specularColor=[float(rng.uniform(0.0, 1.0))] * 3,
+                            physicsClientId=cid)
         skin = _hsv(rng, *SKIN_HSV)
         p.changeVisualShape(cell.human_uid, -1, rgbaColor=[*skin, 1.0], physicsClientId=cid)
         for uid in (cell.floor_uid, cell.pedestal_uid):
@@ -304,12 +296,11 @@ class H2RSceneGenerator:
     @staticmethod
     def _boxes(seg: np.ndarray, object_uid: int, name: str
                ) -> tuple[tuple[Detection, ...], tuple[bool, ...]]:
+        from fsm_handover.sim_backends.pybullet_truth import mask_box
+
         body = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
-        ys, xs = np.nonzero(body == object_uid)
-        if xs.size < MIN_VISIBLE_PX:
+        mask = body == object_uid
+        if int(mask.sum()) < MIN_VISIBLE_PX:
             return (), ()
-        h, w = seg.shape
-        # pixel centres at integer coordinates, as the robot-to-robot labels
-        box = np.array([xs.min() - 0.5, ys.min() - 0.5, xs.max() + 0.5, ys.max() + 0.5])
-        trunc = xs.min() == 0 or ys.min() == 0 or xs.max() == w - 1 or ys.max() == h - 1
-        return (Detection(name, box.astype(float)),), (bool(trunc),)
+        box, trunc = mask_box(mask)  # as the robot-to-robot labels
+        return (Detection(name, box.astype(float)),), (trunc,)

@@ -22,6 +22,17 @@ if TYPE_CHECKING:
     from fsm_handover.sim_backends.pybullet_backend import PybulletBackend
 
 
+def mask_box(mask: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Bounding box ``[x0, y0, x1, y1]`` [px] of a non-empty boolean mask (pixel centres at
+    integer coordinates, so the box reaches half a pixel beyond the outer pixels) and whether
+    it touches the image border."""
+    vs, us = np.nonzero(mask)
+    h, w = mask.shape
+    box = np.array([us.min() - 0.5, vs.min() - 0.5, us.max() + 0.5, vs.max() + 0.5])
+    trunc = bool(us.min() == 0 or vs.min() == 0 or us.max() == w - 1 or vs.max() == h - 1)
+    return box, trunc
+
+
 @dataclass(frozen=True)
 class ContactSummary:
     """Contacts between two named bodies/links at the last physics step.
@@ -328,7 +339,6 @@ class PybulletTruth:
         ``min_pixels`` pixels are left out.
         """
         seg = seg if seg is not None else self.segmentation(robot, camera)
-        h, w = seg.body_id.shape
         out: list[GtBox] = []
         for name, spec in self._b.shaft_specs.items():
             sources = [(spec.name, name)]
@@ -338,11 +348,7 @@ class PybulletTruth:
                 n = int(m.sum())
                 if n < min_pixels:
                     continue
-                vs, us = np.nonzero(m)
-                box = np.array([us.min() - 0.5, vs.min() - 0.5, us.max() + 0.5, vs.max() + 0.5])
+                box, trunc = mask_box(m)
                 box.flags.writeable = False
-                trunc = bool(
-                    us.min() == 0 or vs.min() == 0 or us.max() == w - 1 or vs.max() == h - 1
-                )
                 out.append(GtBox(cls, box, n, src, trunc))
         return out

@@ -91,8 +91,10 @@ def build_detector(sc: ShaftScenario, truth: Any) -> Any:
         return learned_detector(d.model_path or None, "shaft_r2r",
                                 conf_threshold=d.score_threshold)
     elif d.name == "dnn":
+        from fsm_handover.perception.dnn_detector import DEFAULT_SCORE
+
         det = cls(d.model_path, d.config_path or None,
-                  conf_threshold=0.5 if d.score_threshold is None else d.score_threshold)
+                  conf_threshold=DEFAULT_SCORE if d.score_threshold is None else d.score_threshold)
     else:
         det = cls()
     if hasattr(det, "setup"):
