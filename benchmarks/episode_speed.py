@@ -8,6 +8,7 @@ Usage::
     python benchmarks/episode_speed.py --quick     # a smoke run (short episode, few ticks)
     python benchmarks/episode_speed.py --render-as-before   # also the episode rendered as
                                                             # before (every frame, full size)
+    python benchmarks/episode_speed.py --unculled   # also the episode with every link drawn
 
 Each round measures, back to back in this process, ``rtf_two_robots`` exactly as
 ``benchmarks/control_tick.py`` prints it (the fastest of 15 runs of 2000 ticks of both arms
@@ -17,7 +18,9 @@ of the whole episode and whose ``profile_s`` splits that wall time. Keys: ``roun
 round: ``rtf_two_robots``, ``rtf``, ``ratio`` = rtf / rtf_two_robots, ``wall_s``,
 ``profile_s``, ``frames_rendered``, ``outcome``; with ``--render-as-before`` also
 ``before``: the same figures of the episode with the receiver's ``wait_marker`` reading
-every frame of its camera at full size, as it did before the search was made cheaper) and
+every frame of its camera at full size, as it did before the search was made cheaper; with
+``--unculled`` also ``unculled``: the episode with TinyRenderer drawing every link, as before
+the frustum culling of ``sim_backends/render_cull.py``, whose images are the same) and
 ``median`` of ``rtf``, ``rtf_two_robots`` and ``ratio`` over the rounds. The machine is
 shared: compare figures only within one sitting.
 """
@@ -40,6 +43,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--render-as-before", action="store_true",
                     help="also run the episode with wait_marker reading every full frame")
+    ap.add_argument("--unculled", action="store_true",
+                    help="also run the episode without the renderer's frustum culling")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(HERE))
     import control_tick as ct
@@ -78,6 +83,18 @@ def main(argv: list[str] | None = None) -> int:
             row["before"] = {"rtf": b["rtf"], "ratio": round(b["rtf"] / rtf_bare, 3),
                              "wall_s": b["wall_s"], "profile_s": b["profile_s"],
                              "frames_rendered": b["frames_rendered"], "outcome": b["outcome"]}
+        if args.unculled:
+            from fsm_handover.sim_backends.pybullet_camera import PybulletCamera
+
+            PybulletCamera.cull = False
+            try:
+                u = run_episode(sc).summary
+            finally:
+                PybulletCamera.cull = True
+            row["unculled"] = {"rtf": u["rtf"], "ratio": round(u["rtf"] / rtf_bare, 3),
+                               "wall_s": u["wall_s"], "profile_s": u["profile_s"],
+                               "frames_rendered": u["frames_rendered"],
+                               "outcome": u["outcome"]}
         rounds.append(row)
         print(f"round {i + 1}: {json.dumps(row)}", file=sys.stderr)
     out = {"rounds": rounds, "median": {

@@ -12,7 +12,10 @@ own inverse kinematics, nothing steps); for each view every path renders the rec
 camera, the receiver's marker tracker estimates the marker pose, and the estimate is
 compared with the simulator's marker pose. Paths: TinyRenderer (pybullet's CPU renderer, the
 default) with and without the segmentation mask, with and without shadows, at 640x480,
-480x360, 320x240; with ``--egl`` the hardware-OpenGL path of the EGL plugin (Mesa here).
+480x360, 320x240, each of 640x480 and 320x240 also with the frustum culling the cameras use
+(``_culled``: the links that cannot appear in the view are not drawn,
+``sim_backends/render_cull.py``); with ``--egl`` the hardware-OpenGL path of the EGL plugin
+(Mesa here). The other paths draw every link, as the cameras did before the culling.
 
 Per path: ``render_ms`` (median and best over the views), the marker's ``pos_err_mm`` and
 ``normal_err_deg`` (median, p95, max over the views where it was found), ``found`` (views
@@ -111,16 +114,20 @@ def main() -> int:
         R = _rot(ax, np.radians(rng.uniform(-8, 8))) @ T_ex[:3, :3]
         views.append(make_T(R, T_ex[:3, 3] + rng.uniform(-0.03, 0.03, 3)))
 
-    paths = {"tiny_640x480": (640, 480, p.ER_TINY_RENDERER, p.ER_NO_SEGMENTATION_MASK, 0),
-             "tiny_640x480_seg": (640, 480, p.ER_TINY_RENDERER, 0, 0),
-             "tiny_640x480_shadow": (640, 480, p.ER_TINY_RENDERER, p.ER_NO_SEGMENTATION_MASK, 1),
-             "tiny_480x360": (480, 360, p.ER_TINY_RENDERER, p.ER_NO_SEGMENTATION_MASK, 0),
-             "tiny_320x240": (320, 240, p.ER_TINY_RENDERER, p.ER_NO_SEGMENTATION_MASK, 0)}
+    tiny, no_seg = p.ER_TINY_RENDERER, p.ER_NO_SEGMENTATION_MASK
+    paths = {"tiny_640x480": (640, 480, tiny, no_seg, 0, False),
+             "tiny_640x480_seg": (640, 480, tiny, 0, 0, False),
+             "tiny_640x480_shadow": (640, 480, tiny, no_seg, 1, False),
+             "tiny_640x480_culled": (640, 480, tiny, no_seg, 0, True),
+             "tiny_480x360": (480, 360, tiny, no_seg, 0, False),
+             "tiny_320x240": (320, 240, tiny, no_seg, 0, False),
+             "tiny_320x240_culled": (320, 240, tiny, no_seg, 0, True)}
     if args.egl:
         paths.update({
-            "egl_640x480": (640, 480, p.ER_BULLET_HARDWARE_OPENGL, p.ER_NO_SEGMENTATION_MASK, 0),
-            "egl_320x240": (320, 240, p.ER_BULLET_HARDWARE_OPENGL, p.ER_NO_SEGMENTATION_MASK, 0),
+            "egl_640x480": (640, 480, p.ER_BULLET_HARDWARE_OPENGL, no_seg, 0, False),
+            "egl_320x240": (320, 240, p.ER_BULLET_HARDWARE_OPENGL, no_seg, 0, False),
         })
+    from contextlib import nullcontext
     from dataclasses import replace
 
     from fsm_handover.sim_backends.base import RGBDFrame
@@ -130,6 +137,7 @@ def main() -> int:
         intrinsics,
         projection_matrix,
     )
+    from fsm_handover.sim_backends.render_cull import hidden_outside
 
     stats: dict[str, dict[str, list]] = {k: {"ms": [], "pos": [], "nrm": [], "diff": []}
                                          for k in paths}
@@ -139,16 +147,18 @@ def main() -> int:
         view = inv_T(T_world_cam @ _GL_FROM_OPT).T.flatten().tolist()
         T_base_marker_true = inv_T(T_wb_r) @ truth.marker_pose()
         ref = None
-        for name, (w, h, renderer, flags, shadow) in paths.items():
+        for name, (w, h, renderer, flags, shadow, cull) in paths.items():
             cfg = replace(cam.config, width_px=w, height_px=h)
             K = intrinsics(cfg)
             shift = TINY_RENDERER_SHIFT_PX if renderer == p.ER_TINY_RENDERER else (0.0, 0.0)
             proj = projection_matrix(K, w, h, cfg.near_m, cfg.far_m, shift).T.flatten().tolist()
             t0 = time.perf_counter()
-            _, _, rgba, _, _ = p.getCameraImage(w, h, viewMatrix=view, projectionMatrix=proj,
-                                                renderer=renderer, flags=flags, shadow=shadow,
-                                                lightDirection=[0.3, 0.2, 1.0],
-                                                physicsClientId=cid)
+            with (hidden_outside(cid, np.reshape(view, (4, 4)).T, np.reshape(proj, (4, 4)).T)
+                  if cull else nullcontext()):
+                _, _, rgba, _, _ = p.getCameraImage(
+                    w, h, viewMatrix=view, projectionMatrix=proj, renderer=renderer,
+                    flags=flags, shadow=shadow, lightDirection=[0.3, 0.2, 1.0],
+                    physicsClientId=cid)
             stats[name]["ms"].append(1e3 * (time.perf_counter() - t0))
             rgb = np.ascontiguousarray(np.asarray(rgba, np.uint8).reshape(h, w, 4)[:, :, :3])
             if name == "tiny_640x480":

@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 import types
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass, replace
 from typing import Protocol
 
@@ -27,6 +28,7 @@ from fsm_handover.reality import CameraError
 from fsm_handover.sim_backends.base import RGBDFrame
 from fsm_handover.sim_backends.cell_config import CameraConfig
 from fsm_handover.sim_backends.errors import BackendError
+from fsm_handover.sim_backends.render_cull import hidden_outside
 
 _GL_FROM_OPT = np.diag([1.0, -1.0, -1.0, 1.0])
 
@@ -206,7 +208,12 @@ class PybulletCamera:
             nominal ``K`` and the nominal pose, as an uncalibrated camera's driver does.
         dropout_rate: the fraction of frames in which something passes right in front of
             the lens (a plate that hides the whole view is put there for that render only).
+
+    ``cull`` (default True): TinyRenderer draws only the links that can appear in the view
+    (:mod:`~fsm_handover.sim_backends.render_cull`; the same image, several times cheaper).
     """
+
+    cull: bool = True
 
     def __init__(
         self,
@@ -337,23 +344,28 @@ class PybulletCamera:
         T_world_cam = self.mount.T_world_cam()
         if self._T_nominal_true is not None:  # the camera is not where its model says
             T_world_cam = T_world_cam @ self._T_nominal_true
-        view = inv_T(T_world_cam @ _GL_FROM_OPT).T.flatten().tolist()
+        V = inv_T(T_world_cam @ _GL_FROM_OPT)
+        view = V.T.flatten().tolist()
         flags = (
             p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX
             if segmentation
             else p.ER_NO_SEGMENTATION_MASK
         )
-        _, _, rgba, zbuf, seg = p.getCameraImage(
-            cfg.width_px,
-            cfg.height_px,
-            viewMatrix=view,
-            projectionMatrix=proj,
-            renderer=self._renderer,
-            flags=flags,
-            physicsClientId=self._cid,
-            **(lighting.kwargs() if lighting is not None
-               else {"shadow": 0, "lightDirection": self._light, **self._light_kw}),
-        )
+        light = (lighting.kwargs() if lighting is not None
+                 else {"shadow": 0, "lightDirection": self._light, **self._light_kw})
+        cull = self.cull and self._renderer == p.ER_TINY_RENDERER and not light["shadow"]
+        with (hidden_outside(self._cid, V, np.reshape(proj, (4, 4)).T) if cull
+              else nullcontext()):
+            _, _, rgba, zbuf, seg = p.getCameraImage(
+                cfg.width_px,
+                cfg.height_px,
+                viewMatrix=view,
+                projectionMatrix=proj,
+                renderer=self._renderer,
+                flags=flags,
+                physicsClientId=self._cid,
+                **light,
+            )
         rgba = np.asarray(rgba, dtype=np.uint8).reshape(cfg.height_px, cfg.width_px, 4)
         zbuf = np.asarray(zbuf, dtype=np.float32).reshape(cfg.height_px, cfg.width_px)
         seg_arr = (

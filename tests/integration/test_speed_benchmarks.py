@@ -37,12 +37,15 @@ def test_episode_speed_quick_prints_rounds_and_their_ratio():
 
 def test_render_paths_quick_compares_every_path():
     """Every TinyRenderer path renders the quick views; the segmentation flag leaves the
-    image unchanged, shadows change it; the marker is found at full resolution."""
+    image unchanged, and so does the frustum culling; shadows change it; the marker is found
+    at full resolution."""
     out = _last_json("render_paths.py")
     paths = out["paths"]
     assert {"tiny_640x480", "tiny_640x480_seg", "tiny_640x480_shadow", "tiny_320x240"} <= set(
         paths)
     assert paths["tiny_640x480_seg"]["pixels_differ"]["max"] == 0.0
+    assert paths["tiny_640x480_culled"]["pixels_differ"]["max"] == 0.0
+    assert paths["tiny_320x240_culled"]["pos_err_mm"] == paths["tiny_320x240"]["pos_err_mm"]
     assert paths["tiny_640x480_shadow"]["pixels_differ"]["median"] > 0.0
     assert paths["tiny_640x480"]["found"] == out["views"]
     assert paths["tiny_640x480"]["pos_err_mm"]["max"] < 10.0
