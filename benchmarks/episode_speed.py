@@ -37,6 +37,24 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 
+def _episode(sc, rtf_bare: float, patch: tuple | None = None) -> dict:
+    """One episode's figures; ``patch`` = (class, attribute, value) set for that episode."""
+    from fsm_handover import run_episode
+
+    if patch is not None:
+        cls, attr, value = patch
+        saved = getattr(cls, attr)
+        setattr(cls, attr, value)
+    try:
+        s = run_episode(sc).summary
+    finally:
+        if patch is not None:
+            setattr(cls, attr, saved)
+    return {"rtf": s["rtf"], "ratio": round(s["rtf"] / rtf_bare, 3), "wall_s": s["wall_s"],
+            "profile_s": s["profile_s"], "frames_rendered": s["frames_rendered"],
+            "outcome": s["outcome"]}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=2)
@@ -49,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     sys.path.insert(0, str(HERE))
     import control_tick as ct
 
-    from fsm_handover import load_scenario, run_episode
+    from fsm_handover import load_scenario
     from fsm_handover.sim_backends.pybullet_backend import PybulletBackend
 
     overrides = ["episode_timeout_s=3"] if args.quick else []
@@ -65,36 +83,17 @@ def main(argv: list[str] | None = None) -> int:
             rtf_bare = ct.bench_rtf(loop, ticks, repeat)
         finally:
             backend.close()
-        s = run_episode(sc).summary
-        row = {"rtf_two_robots": round(rtf_bare, 3), "rtf": s["rtf"],
-               "ratio": round(s["rtf"] / rtf_bare, 3), "wall_s": s["wall_s"],
-               "profile_s": s["profile_s"], "frames_rendered": s["frames_rendered"],
-               "outcome": s["outcome"]}
+        row = {"rtf_two_robots": round(rtf_bare, 3), **_episode(sc, rtf_bare)}
         if args.render_as_before:
             from fsm_handover.states.camera_use import CameraUse
             from fsm_handover.states.receiver.wait_stable_marker import WaitStableMarker
 
-            saved = WaitStableMarker.camera_use
-            WaitStableMarker.camera_use = CameraUse("wrist")
-            try:
-                b = run_episode(sc).summary
-            finally:
-                WaitStableMarker.camera_use = saved
-            row["before"] = {"rtf": b["rtf"], "ratio": round(b["rtf"] / rtf_bare, 3),
-                             "wall_s": b["wall_s"], "profile_s": b["profile_s"],
-                             "frames_rendered": b["frames_rendered"], "outcome": b["outcome"]}
+            row["before"] = _episode(sc, rtf_bare, (WaitStableMarker, "camera_use",
+                                                    CameraUse("wrist")))
         if args.unculled:
             from fsm_handover.sim_backends.pybullet_camera import PybulletCamera
 
-            PybulletCamera.cull = False
-            try:
-                u = run_episode(sc).summary
-            finally:
-                PybulletCamera.cull = True
-            row["unculled"] = {"rtf": u["rtf"], "ratio": round(u["rtf"] / rtf_bare, 3),
-                               "wall_s": u["wall_s"], "profile_s": u["profile_s"],
-                               "frames_rendered": u["frames_rendered"],
-                               "outcome": u["outcome"]}
+            row["unculled"] = _episode(sc, rtf_bare, (PybulletCamera, "cull", False))
         rounds.append(row)
         print(f"round {i + 1}: {json.dumps(row)}", file=sys.stderr)
     out = {"rounds": rounds, "median": {
