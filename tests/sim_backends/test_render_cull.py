@@ -1,6 +1,6 @@
-"""Frustum culling leaves every image as it was: each frame of whole episodes rendered with
-and without it, compared bit for bit (RGB, depth buffer and segmentation); and it does
-hide what is out of view (the render gets cheaper, the counts say what was hidden)."""
+"""Frustum culling leaves every image as it was: each frame of whole episodes of every kind
+rendered with and without it, compared bit for bit (RGB, depth buffer and segmentation); and
+it does hide what is out of view (the counts say what was hidden)."""
 
 from __future__ import annotations
 
@@ -69,10 +69,18 @@ def test_robot_to_robot_episode_same_images(both_ways):
     assert min(both_ways["hidden"]) >= 1
 
 
-def test_human_to_robot_episode_same_images(both_ways):
+@pytest.mark.parametrize("overrides", [["tilt_deg=60"], ["object=banana", "tilt_deg=90"]])
+def test_human_to_robot_episode_same_images(both_ways, overrides):
     """The human-to-robot side camera (the arm, the hand and the person in view)."""
-    run_episode(load_scenario(EXAMPLES / "human_to_robot.yaml", ["tilt_deg=60"]))
+    run_episode(load_scenario(EXAMPLES / "human_to_robot.yaml", overrides))
     assert both_ways["frames"] >= 10
+    assert both_ways["diff"] == []
+
+
+def test_robot_to_human_episode_same_images(both_ways):
+    """The robot-to-human giver's wrist camera: the shaft in the box, then the person's hand."""
+    run_episode(load_scenario(EXAMPLES / "robot_to_human.yaml"))
+    assert both_ways["frames"] >= 3  # the shaft's detection and the hand's
     assert both_ways["diff"] == []
 
 
