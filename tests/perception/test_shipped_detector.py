@@ -18,14 +18,14 @@ from fsm_handover.perception.dnn_detector import SHIPPED_MODELS, learned_detecto
 
 DATA = Path(__file__).resolve().parent / "data"
 FRESH_IMAGES = 8
-MAP_BOUND = 0.6
+MAP_BOUND = 0.8
 """On 8 freshly rendered standard images (about 40 boxes) the mAP@0.5 must exceed this. The
-model scores 0.901 on the 227-image standard test set; over 300 random 8-image subsets of
-it the mAP ranged 0.679-1.0 (1st percentile 0.746; the model card's ``ci_bound``). The bound
+model scores 0.993 on the 227-image standard test set; over 300 random 8-image subsets of
+it the mAP ranged 0.889-1.0 (1st percentile 0.920; the model card's ``ci_bound``). The bound
 sits below that minimum and above what a broken pipeline gives: an untrained or
 mis-decoded model scores ~0, CSE and CSI swapped leave at most RB's third plus chance
-(< 0.5). (On randomised images the 8-image spread is too wide for a useful bound: minimum
-0.29, median 0.63, around the held-back set's 0.594.)"""
+(< 0.5). (On randomised images the 8-image spread is wider: minimum 0.72, median 0.94,
+around the held-back set's 0.926.)"""
 
 
 @pytest.fixture(scope="module")
