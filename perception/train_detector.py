@@ -14,7 +14,8 @@ Images are letterboxed exactly as :func:`~.dnn_detector.letterbox` does at run t
 Training augments with random horizontal and vertical flips and a brightness/contrast
 jitter. The learning rate warms up, then follows a cosine to 2 % of ``lr`` over the
 planned steps or, with ``max_minutes``, over that wall time if it ends first (training then
-stops: the card gives the epochs done). Every ``eval_every`` epochs the model is scored
+stops at the step that spends it, within its epoch: that epoch's log line gives its
+``steps``, and the card the epochs begun). Every ``eval_every`` epochs the model is scored
 (VOC mAP@0.5, :mod:`.average_precision`) on the validation images and a JSON line is logged
 (``MODEL.log.jsonl``): epoch, mean loss, mAP, wall time. The exported model is the last
 epoch's. Needs the ``learn`` extra (torch, torchvision, onnx; onnxruntime for frcnn).
@@ -256,10 +257,14 @@ def train(
             opt.step()
             step += 1
             losses.append(float(loss.detach()) / len(sel))
+            if budget_s is not None and time.perf_counter() - t_train >= budget_s:
+                break  # the budget is spent: stop within the epoch, not after it
         epochs_done = epoch
         last = epoch == cfg.epochs or progress() >= 1.0
         row = {"epoch": epoch, "loss": round(float(np.mean(losses)), 5),
                "lr": round(cfg.lr * factor, 6), "wall_s": round(time.perf_counter() - t_train, 1)}
+        if len(losses) < steps_per_epoch:
+            row["steps"] = len(losses)  # a partial last epoch: the budget ended it
         if epoch % cfg.eval_every == 0 or last:
             row["val_map50"] = round(
                 _evaluate(predict, v_imgs, v_infos, v_truths, classes, cfg.max_val_images), 4

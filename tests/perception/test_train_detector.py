@@ -76,3 +76,18 @@ def test_h2r_dataset_trains_a_bottle_banana_model(tmp_path, capsys):
     assert det.input_size_wh == (256, 192)
     assert main(["train-detector", str(ds), "--out", str(model), "--input", "250x192"]) == 2
     assert "multiples of 32" in capsys.readouterr().err
+
+
+def test_the_time_budget_stops_training_within_an_epoch(tiny, tmp_path, monkeypatch):
+    """--minutes ends training at the step where the budget is spent, not at the end of the
+    epoch: with a budget shorter than one step, the first epoch stops after one step of
+    all of the
+    epoch's steps (6 images: 4 for training, batch 1) and records how many it took."""
+    model = tmp_path / "budget.onnx"
+    argv = ["train-detector", str(tiny), "--arch", "yolo", "--out", str(model), "--epochs",
+            "3", "--batch", "1", "--minutes", "0.00001"]
+    assert main(argv) == 0
+    curve = [json.loads(x) for x in model.with_suffix(".log.jsonl").read_text().splitlines()]
+    assert [r["epoch"] for r in curve] == [1]
+    assert curve[0]["steps"] == 1
+    assert json.loads(model.with_suffix(".json").read_text())["epochs"] == 1
