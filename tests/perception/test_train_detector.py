@@ -80,9 +80,8 @@ def test_h2r_dataset_trains_a_bottle_banana_model(tmp_path, capsys):
 
 def test_the_time_budget_stops_training_within_an_epoch(tiny, tmp_path, monkeypatch):
     """--minutes ends training at the step where the budget is spent, not at the end of the
-    epoch: with a budget shorter than one step, the first epoch stops after one step of
-    all of the
-    epoch's steps (6 images: 4 for training, batch 1) and records how many it took."""
+    epoch: with a budget shorter than one step, the first epoch stops after one of its
+    steps (6 images, 4 of them for training, batch 1) and records how many it took."""
     model = tmp_path / "budget.onnx"
     argv = ["train-detector", str(tiny), "--arch", "yolo", "--out", str(model), "--epochs",
             "3", "--batch", "1", "--minutes", "0.00001"]
