@@ -144,17 +144,18 @@ def main() -> int:
     for T in views:
         place(T)
         T_world_cam = cam.T_world_cam()
-        view = inv_T(T_world_cam @ _GL_FROM_OPT).T.flatten().tolist()
+        V = inv_T(T_world_cam @ _GL_FROM_OPT)
+        view = V.T.flatten().tolist()
         T_base_marker_true = inv_T(T_wb_r) @ truth.marker_pose()
         ref = None
         for name, (w, h, renderer, flags, shadow, cull) in paths.items():
             cfg = replace(cam.config, width_px=w, height_px=h)
             K = intrinsics(cfg)
             shift = TINY_RENDERER_SHIFT_PX if renderer == p.ER_TINY_RENDERER else (0.0, 0.0)
-            proj = projection_matrix(K, w, h, cfg.near_m, cfg.far_m, shift).T.flatten().tolist()
+            P = projection_matrix(K, w, h, cfg.near_m, cfg.far_m, shift)
+            proj = P.T.flatten().tolist()
             t0 = time.perf_counter()
-            with (hidden_outside(cid, np.reshape(view, (4, 4)).T, np.reshape(proj, (4, 4)).T)
-                  if cull else nullcontext()):
+            with hidden_outside(cid, V, P) if cull else nullcontext():
                 _, _, rgba, _, _ = p.getCameraImage(
                     w, h, viewMatrix=view, projectionMatrix=proj, renderer=renderer,
                     flags=flags, shadow=shadow, lightDirection=[0.3, 0.2, 1.0],

@@ -210,7 +210,8 @@ class PybulletCamera:
             the lens (a plate that hides the whole view is put there for that render only).
 
     ``cull`` (default True): TinyRenderer draws only the links that can appear in the view
-    (:mod:`~fsm_handover.sim_backends.render_cull`; the same image, several times cheaper).
+    (:mod:`~fsm_handover.sim_backends.render_cull`; the same image, cheaper: a
+    quarter off the main job's render time).
     """
 
     cull: bool = True

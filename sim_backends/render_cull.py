@@ -7,7 +7,7 @@ with the two arms in it than without them). For one render, :func:`hidden_outsid
 invisible (alpha 0, which TinyRenderer skips) each link whose bounds lie wholly outside the
 view frustum, and restores its colour afterwards: nothing that is hidden could have put a
 pixel in the image, so the image and the depth buffer are those of the full scene
-(``tests/sim/test_render_cull.py`` renders episodes both ways and compares them bit for
+(``tests/sim_backends/test_render_cull.py`` renders episodes both ways and compares them bit for
 bit).
 
 A link's bounds are its collision AABB grown by :data:`MARGIN_M`; a link without a

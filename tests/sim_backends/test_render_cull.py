@@ -4,6 +4,7 @@ it does hide what is out of view (the counts say what was hidden)."""
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -26,19 +27,11 @@ def both_ways(monkeypatch):
     orig = PybulletCamera.render
     orig_hide = render_cull.hidden_outside
 
+    @contextmanager
     def counting(cid, view, proj):
-        cm = orig_hide(cid, view, proj)
-
-        class _Wrap:
-            def __enter__(self):
-                n = cm.__enter__()
-                seen["hidden"].append(n)
-                return n
-
-            def __exit__(self, *exc):
-                return cm.__exit__(*exc)
-
-        return _Wrap()
+        with orig_hide(cid, view, proj) as n:
+            seen["hidden"].append(n)
+            yield n
 
     monkeypatch.setattr("fsm_handover.sim_backends.pybullet_camera.hidden_outside", counting)
 
