@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -35,6 +36,16 @@ def _positive_int(text: str, flag: str) -> int:
         raise ConfigError(f"expected a positive integer, found {text!r}", key=flag) from None
     if v < 1:
         raise ConfigError(f"expected a positive integer, found {v}", key=flag)
+    return v
+
+
+def _positive_float(text: str, flag: str) -> float:
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        raise ConfigError(f"expected a positive number, found {text!r}", key=flag) from None
+    if not (v > 0 and math.isfinite(v)):
+        raise ConfigError(f"expected a positive number, found {v}", key=flag)
     return v
 
 
@@ -350,6 +361,8 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
         max_minutes=None if args.minutes is None else float(args.minutes),
         classes=_common_classes([*args.datasets, *(args.val or [])]),
         input_wh=None if args.input is None else _size_wh(args.input, "--input"),
+        lr=_positive_float(args.lr, "--lr"),
+        init=args.init,
     )
     out = Path(args.out)
     log_path = out.with_suffix(".log.jsonl")
@@ -364,7 +377,8 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
 
         summary = train(args.datasets, out, cfg, val_datasets=args.val or None, log=log)
     card = write_card(out, summary)
-    print(f"wrote {out} and its card {card}; curve in {log_path}")
+    print(f"wrote {out} and its card {card}; curve in {log_path}; weights (for --init) in "
+          f"{out.with_suffix('.pt')}")
     return EXIT_OK
 
 
@@ -416,4 +430,7 @@ def add_train_parser(sub: argparse._SubParsersAction) -> None:
                    "(default: yolo 384x288, frcnn 320x240)")
     p.add_argument("--minutes", help="wall-time budget: the schedule ends and training stops "
                    "when it is spent, if before --epochs")
+    p.add_argument("--lr", default="0.002", help="peak learning rate (AdamW, cosine schedule)")
+    p.add_argument("--init", help="start from this checkpoint (MODEL.pt, written beside "
+                   "every trained MODEL.onnx) instead of from scratch")
     p.set_defaults(func=cmd_train_detector)

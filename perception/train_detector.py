@@ -18,8 +18,12 @@ stops at the step that spends it, within its epoch: that epoch's log line gives 
 ``steps``, and the card the epochs begun). Every ``eval_every`` epochs the model is scored
 (VOC mAP@0.5, :mod:`.average_precision`) on the validation images and a JSON line is logged
 (``MODEL.log.jsonl``): epoch, mean loss, mAP, wall time. The exported model is the last
-epoch's. Needs the ``learn`` extra (torch, torchvision, onnx; onnxruntime for frcnn).
-Wall-clock times here are for the log and the model card only.
+epoch's; its torch weights are saved beside it as ``MODEL.pt`` (with the architecture,
+width, classes and input size), and ``init`` (``--init MODEL.pt``) starts a training from
+such a file instead of from scratch: fine-tuning a model on more data, or a lab's own
+images, for the classes it was trained for (an exported ONNX cannot be a start: its batch
+norms are folded into the convolutions). Needs the ``learn`` extra (torch, torchvision,
+onnx; onnxruntime for frcnn). Wall-clock times here are for the log and the model card only.
 """
 
 from __future__ import annotations
@@ -60,6 +64,8 @@ class TrainConfig:
     classes: tuple[str, ...] = CLASSES
     input_wh: tuple[int, int] | None = None
     """Network input (width, height) [px], multiples of 32 (default: the arch's)."""
+    init: str | None = None
+    """A checkpoint ``MODEL.pt`` written by an earlier training to start from."""
 
 
 def _load(roots: Sequence[str | Path], split: str, size_wh, classes):
@@ -218,6 +224,12 @@ def train(
             return _frcnn_detections(o["boxes"].numpy(), o["scores"].numpy(),
                                      o["labels"].numpy(), info_wh[0], info_wh[1], classes)
 
+    start = None
+    if cfg.init is not None:
+        start = _load_checkpoint(cfg.init, cfg.arch, cfg.width, classes, size_wh)
+        model.load_state_dict(start["state_dict"])
+        log(f"starting from {cfg.init} ({start.get('epochs_total', '?')} epochs on "
+            f"{start.get('train_images', '?')} images)")
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=5e-4)
     n = len(targets)
     steps_per_epoch = max(1, math.ceil(n / cfg.batch))
@@ -278,6 +290,11 @@ def train(
         _export_yolo(model, out, size_wh)
     else:
         _export_frcnn(model, out, size_wh)
+    before = 0 if start is None else int(start.get("epochs_total", 0))
+    torch.save({"arch": cfg.arch, "width": cfg.width, "classes": list(classes),
+                "input_size_wh": list(size_wh), "epochs_total": before + epochs_done,
+                "train_images": n, "state_dict": model.state_dict()},
+               str(out.with_suffix(".pt")))
     return {
         "arch": cfg.arch,
         "classes": list(classes),
@@ -295,7 +312,35 @@ def train(
         "parameters": int(sum(p.numel() for p in model.parameters())),
         "curve": curve,
         "datasets": [str(d) for d in datasets],
+        **({} if start is None else {"init": str(cfg.init), "epochs_before_init": before}),
     }
+
+
+def _load_checkpoint(path: str | Path, arch: str, width: int, classes: tuple[str, ...],
+                     size_wh: tuple[int, int]) -> dict:
+    """A checkpoint written by :func:`train`, checked against this training's model (a
+    ConfigError naming the file and what differs)."""
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("no such checkpoint", file=str(path), key="--init")
+    try:
+        ck = torch.load(str(path), map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - any unreadable file is the same user error
+        raise ConfigError(f"not a checkpoint written by train-detector ({exc})",
+                          file=str(path), key="--init") from None
+    if not isinstance(ck, dict) or "state_dict" not in ck:
+        raise ConfigError("not a checkpoint written by train-detector", file=str(path),
+                          key="--init")
+    want = {"arch": arch, "classes": list(classes), "input_size_wh": list(size_wh)}
+    if arch == "yolo":
+        want["width"] = width
+    for key, value in want.items():
+        if ck.get(key) != value:
+            raise ConfigError(f"the checkpoint's {key} is {ck.get(key)!r}, this training's "
+                              f"{value!r}", file=str(path), key="--init")
+    return ck
 
 
 def _export_yolo(model, out: Path, size_wh) -> None:

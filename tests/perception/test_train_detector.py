@@ -90,3 +90,37 @@ def test_the_time_budget_stops_training_within_an_epoch(tiny, tmp_path, monkeypa
     assert [r["epoch"] for r in curve] == [1]
     assert curve[0]["steps"] == 1
     assert json.loads(model.with_suffix(".json").read_text())["epochs"] == 1
+
+
+def test_init_fine_tunes_from_the_weights_saved_beside_a_model(tiny, tmp_path, capsys):
+    """Every training saves MODEL.pt; ``--init`` starts from it: with the same seed, an epoch
+    started from a 3-epoch model's weights has a lower loss than a fresh model's first epoch,
+    and the card and checkpoint count the epochs before it; a checkpoint of another width and
+    a negative --lr are refused (exit 2, naming the flag)."""
+    first = tmp_path / "first.onnx"
+    base = ["train-detector", str(tiny), "--batch", "2", "--width", "8"]
+    assert main([*base, "--out", str(first), "--epochs", "3"]) == 0
+    ck = first.with_suffix(".pt")
+    assert ck.is_file()
+    loss = lambda m: [json.loads(x)["loss"]  # noqa: E731
+                      for x in m.with_suffix(".log.jsonl").read_text().splitlines()]
+    fresh, tuned = tmp_path / "fresh.onnx", tmp_path / "tuned.onnx"
+    assert main([*base, "--out", str(fresh), "--epochs", "1"]) == 0
+    assert main([*base, "--out", str(tuned), "--epochs", "1", "--init", str(ck),
+                 "--lr", "0.0005"]) == 0
+    card = json.loads(tuned.with_suffix(".json").read_text())
+    assert card["init"] == str(ck)
+    assert card["epochs_before_init"] == 3
+    assert loss(tuned)[0] < loss(fresh)[0]
+    import torch
+
+    assert torch.load(str(tuned.with_suffix(".pt")), weights_only=True)["epochs_total"] == 4
+    capsys.readouterr()
+    assert main(["train-detector", str(tiny), "--batch", "2", "--width", "16", "--out",
+                 str(tmp_path / "w16.onnx"), "--epochs", "1", "--init", str(ck)]) == 2
+    err = capsys.readouterr().err
+    assert "--init" in err
+    assert "width" in err
+    assert str(ck) in err
+    assert main([*base, "--out", str(fresh), "--lr", "-1"]) == 2
+    assert "--lr" in capsys.readouterr().err
