@@ -18,14 +18,14 @@ from fsm_handover.perception.dnn_detector import SHIPPED_MODELS, learned_detecto
 
 DATA = Path(__file__).resolve().parent / "data"
 FRESH_IMAGES = 8
-MAP_BOUND = 0.8
+MAP_BOUND = 0.9
 """On 8 freshly rendered standard images (about 40 boxes) the mAP@0.5 must exceed this. The
-model scores 0.993 on the 227-image standard test set; over 300 random 8-image subsets of
-it the mAP ranged 0.889-1.0 (1st percentile 0.920; the model card's ``ci_bound``). The bound
+model scores 0.997 on the 227-image standard test set; over 300 random 8-image subsets of
+it the mAP ranged 0.966-1.0 (1st percentile 0.968; the model card's ``ci_bound``). The bound
 sits below that minimum and above what a broken pipeline gives: an untrained or
 mis-decoded model scores ~0, CSE and CSI swapped leave at most RB's third plus chance
-(< 0.5). (On randomised images the 8-image spread is wider: minimum 0.72, median 0.94,
-around the held-back set's 0.926.)"""
+(< 0.5), and the previous shipped model's subsets went down to 0.889. (On randomised images
+the 8-image spread is wider: minimum 0.81, median 0.99, around the held-back set's 0.975.)"""
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +43,7 @@ def test_shipped_model_and_card_are_in_the_package():
     assert path.name == SHIPPED_MODELS["shaft_r2r"]
     assert path.is_file()
     assert path.stat().st_size <= 15 * 2**20
+    assert path.with_suffix(".pt").is_file()  # its weights, for train-detector --init
     card = json.loads(path.with_suffix(".json").read_text())
     assert card["classes"] == ["CSE", "CSI", "RB"]
     assert learned_detector(None).input_size_wh == tuple(card["input_size_wh"])
