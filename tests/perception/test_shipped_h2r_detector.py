@@ -20,8 +20,8 @@ ROOT = Path(__file__).resolve().parents[2]
 FRESH_IMAGES = 10
 MAP_BOUND = 0.8
 """On 10 freshly rendered standard images (one object each) the mAP@0.5 must exceed this.
-The model scores 0.994 on the 340-image standard test split; over 300 random 10-image
-subsets of it the mAP ranged 0.833-1.0 (1st percentile 0.875, median 1.0). The bound sits
+The model scores 0.997 on the 340-image standard test split; over 300 random 10-image
+subsets of it the mAP ranged 0.833-1.0 (1st percentile 0.899, median 1.0). The bound sits
 below that minimum and far above what a broken pipeline gives: an untrained or mis-decoded
 model scores ~0, the two classes swapped score 0."""
 
@@ -39,6 +39,7 @@ def test_shipped_h2r_model_and_card_are_in_the_package():
     path = shipped_model("h2r")
     assert path.name == SHIPPED_MODELS["h2r"]
     assert path.stat().st_size <= 15 * 2**20
+    assert path.with_suffix(".pt").is_file()  # its weights, for train-detector --init
     card = json.loads(path.with_suffix(".json").read_text())
     assert tuple(card["classes"]) == H2R_CLASSES
     assert 0.0 < card["score_threshold"] < 1.0
