@@ -358,7 +358,7 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
         seed=int(args.seed),
         threads=_positive_int(args.threads, "--threads"),
         eval_every=_positive_int(args.eval_every, "--eval-every"),
-        max_minutes=None if args.minutes is None else float(args.minutes),
+        max_minutes=None if args.minutes is None else _positive_float(args.minutes, "--minutes"),
         classes=_common_classes([*args.datasets, *(args.val or [])]),
         input_wh=None if args.input is None else _size_wh(args.input, "--input"),
         lr=_positive_float(args.lr, "--lr"),

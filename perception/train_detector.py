@@ -180,6 +180,9 @@ def train(
         if min(size_wh) < 32 or size_wh[0] % 32 or size_wh[1] % 32:
             raise ConfigError(f"expected a width and height that are multiples of 32, got "
                               f"{size_wh[0]}x{size_wh[1]}", key="--input")
+    # a checkpoint that does not fit is refused before the datasets load (minutes for large ones)
+    start = None if cfg.init is None else _load_checkpoint(cfg.init, cfg.arch, cfg.width,
+                                                           classes, size_wh)
     t0 = time.perf_counter()
     imgs, targets, _, _ = _load(datasets, "train", size_wh, classes)
     if len(targets) == 0:
@@ -224,9 +227,7 @@ def train(
             return _frcnn_detections(o["boxes"].numpy(), o["scores"].numpy(),
                                      o["labels"].numpy(), info_wh[0], info_wh[1], classes)
 
-    start = None
-    if cfg.init is not None:
-        start = _load_checkpoint(cfg.init, cfg.arch, cfg.width, classes, size_wh)
+    if start is not None:
         model.load_state_dict(start["state_dict"])
         log(f"starting from {cfg.init} ({start.get('epochs_total', '?')} epochs on "
             f"{start.get('train_images', '?')} images)")

@@ -95,8 +95,8 @@ def test_the_time_budget_stops_training_within_an_epoch(tiny, tmp_path, monkeypa
 def test_init_fine_tunes_from_the_weights_saved_beside_a_model(tiny, tmp_path, capsys):
     """Every training saves MODEL.pt; ``--init`` starts from it: with the same seed, an epoch
     started from a 3-epoch model's weights has a lower loss than a fresh model's first epoch,
-    and the card and checkpoint count the epochs before it; a checkpoint of another width and
-    a negative --lr are refused (exit 2, naming the flag)."""
+    and the card and checkpoint count the epochs before it; a checkpoint of another width, a
+    negative --lr and a --minutes that is no number are refused (exit 2, naming the flag)."""
     first = tmp_path / "first.onnx"
     base = ["train-detector", str(tiny), "--batch", "2", "--width", "8"]
     assert main([*base, "--out", str(first), "--epochs", "3"]) == 0
@@ -124,3 +124,5 @@ def test_init_fine_tunes_from_the_weights_saved_beside_a_model(tiny, tmp_path, c
     assert str(ck) in err
     assert main([*base, "--out", str(fresh), "--lr", "-1"]) == 2
     assert "--lr" in capsys.readouterr().err
+    assert main([*base, "--out", str(fresh), "--minutes", "abc"]) == 2
+    assert "--minutes" in capsys.readouterr().err
